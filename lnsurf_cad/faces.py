@@ -1,0 +1,119 @@
+"""Plain, kernel-neutral description of a shell of trimmed B-spline faces.
+
+This is the single hand-off format between the solver core and the CAD adapters (OCP in
+``lnsurf_cad.occ``, FreeCAD's Part in ``workbench``): both build their faces, edges and
+vertices from exactly these arrays, so the geometry cannot drift between them.
+
+All faces of one :class:`ShellDescription` block share one B-spline layout (degrees,
+knots, multiplicities); a shell is a list of such blocks so that, e.g., an offset made of
+several patch kinds can still be described.  Topology is explicit: every edge is stored
+once (its 3D curve, its two vertex indices) and every face lists the edges of its single
+outer loop, with the loop direction and the pcurve of that edge on that face.
+
+Conventions:
+* Edge ``e`` runs from ``vertices[edge_vertices[e, 0]]`` (parameter 0) to
+  ``vertices[edge_vertices[e, 1]]`` (parameter 1); its 3D curve is a Bézier/B-spline
+  curve on [0, 1].
+* ``loop_edges[f, m]`` is the m-th edge of face f's loop; the loop runs counter-clockwise
+  in the face's (u, v) domain, so the face normal is x_u × x_v.  ``loop_forward[f, m]``
+  says whether the loop traverses the edge in its own direction.
+* ``pcurve_uv[f, m]`` = (uv at edge parameter 0, uv at edge parameter 1): the pcurve is
+  the straight segment between them, parametrised linearly on [0, 1], so that
+  surface(pcurve(t)) == curve(t) exactly (same parameter).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BSplineLayout:
+    """Degrees, knots and multiplicities of a tensor-product B-spline surface."""
+
+    degree_u: int
+    degree_v: int
+    knots_u: np.ndarray
+    mults_u: np.ndarray
+    knots_v: np.ndarray
+    mults_v: np.ndarray
+
+    @staticmethod
+    def bezier(degree_u: int, degree_v: int) -> BSplineLayout:
+        """Single Bézier span over [0, 1]²."""
+        return BSplineLayout(
+            degree_u,
+            degree_v,
+            np.array([0.0, 1.0]),
+            np.array([degree_u + 1, degree_u + 1]),
+            np.array([0.0, 1.0]),
+            np.array([degree_v + 1, degree_v + 1]),
+        )
+
+
+@dataclass(frozen=True)
+class FaceBlock:
+    """Faces sharing one B-spline layout.
+
+    Attributes:
+        layout: degrees/knots of every face in the block.
+        poles: (F, nu, nv, 3) control points.
+        weights: (F, nu, nv) positive weights, or None for polynomial faces.
+        loop_edges: (F, L) edge indices of each face's outer loop (CCW in (u, v)).
+        loop_forward: (F, L) bool, True where the loop runs along the edge's direction.
+        pcurve_uv: (F, L, 2, 2) uv of the edge's start and end vertex on that face.
+        element: (F,) index of the mesh element (triangle/quad) each face comes from.
+    """
+
+    layout: BSplineLayout
+    poles: np.ndarray
+    weights: np.ndarray | None
+    loop_edges: np.ndarray
+    loop_forward: np.ndarray
+    pcurve_uv: np.ndarray
+    element: np.ndarray
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.poles.shape[0])
+
+
+@dataclass(frozen=True)
+class ShellDescription:
+    """A shell: shared vertices, shared edges (3D curves), and blocks of faces.
+
+    Attributes:
+        name: body name written to STEP (e.g. ``base``, ``offset 2``).
+        vertices: (V, 3) vertex positions.
+        edge_vertices: (E, 2) start and end vertex of each edge.
+        edge_poles: (E, k+1, 3) Bézier control points of each edge curve (degree k).
+        edge_weights: (E, k+1) weights or None.
+        blocks: face blocks.
+        boundary_edges: (B,) edges used by a single face (free edges of an open shell).
+    """
+
+    name: str
+    vertices: np.ndarray
+    edge_vertices: np.ndarray
+    edge_poles: np.ndarray
+    edge_weights: np.ndarray | None
+    blocks: tuple[FaceBlock, ...]
+    boundary_edges: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    @property
+    def n_faces(self) -> int:
+        return sum(b.n_faces for b in self.blocks)
+
+    @property
+    def edge_degree(self) -> int:
+        return int(self.edge_poles.shape[1] - 1)
+
+    @property
+    def is_closed(self) -> bool:
+        return len(self.boundary_edges) == 0
+
+    def bbox_diagonal(self) -> float:
+        v = self.vertices
+        return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
