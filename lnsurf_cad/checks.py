@@ -1,0 +1,106 @@
+"""Measured exactness figures of a built surface (used by the CLI summary and the tests).
+
+Every figure is measured on the surface's own Bézier data, independently of how it was
+built: positions and normals at the mesh vertices, the normal angle across every shared
+edge (mesh edges and the inner edges of the macro elements), and the angle between each
+sub-patch's normal (from its derivatives) and its linear normal field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bernstein import derivative_matrices, tri_eval
+
+
+@dataclass(frozen=True)
+class Exactness:
+    """Measured maxima (lengths relative to the model size, angles in radians)."""
+
+    interpolation_error: float  # max |x(vertex) - v| / size
+    normal_angle: float  # max angle between surface normal and given normal at vertices
+    g1_angle: float  # max normal angle across shared edges (sampled)
+    position_gap: float  # max |x_left - x_right| / size along shared edges
+    ln_angle: float  # max angle between x_1 × x_2 and the linear normal field N
+    samples_per_edge: int
+
+
+def _points_normals(patches, rst):
+    """Positions and derivative normals of selected patches at per-patch parameters.
+
+    Args:
+        patches: (P, 15, 3) control points.
+        rst: (P, M, 3) barycentric parameters.
+    """
+    from .bernstein import tri_basis
+
+    B4 = tri_basis(4, rst)  # (P, M, 15)
+    B3 = tri_basis(3, rst)  # (P, M, 10)
+    D1, D2, _ = derivative_matrices(4)
+    x = np.einsum("pmn,pnd->pmd", B4, patches)
+    x1 = np.einsum("pmn,pnd->pmd", B3, np.einsum("ab,pbd->pad", D1, patches))
+    x2 = np.einsum("pmn,pnd->pmd", B3, np.einsum("ab,pbd->pad", D2, patches))
+    n = np.cross(x1, x2)
+    return x, n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def _angle(a, b):
+    """Angle between unit vectors, accurate for tiny angles."""
+    return 2 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+
+
+def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
+    """Measure the exactness of an :class:`~lnsurf_cad.ln.surface.LNSurface`."""
+    P = surface.patches  # (T, 3, 15, 3)
+    T = surface.n_elements
+    size = max(surface.bbox_diagonal(), 1e-300)
+    # interpolation and normals at the mesh vertices: corner r of sub-patch l is v[(l+1)%3]
+    rst0 = np.broadcast_to([[1.0, 0.0, 0.0]], (3 * T, 1, 3))
+    x, n = _points_normals(P.reshape(-1, 15, 3), rst0)
+    corner = surface.faces[:, [1, 2, 0]].ravel()
+    interp = np.linalg.norm(x[:, 0] - surface.vertices[corner], axis=1).max() / size
+    nang = _angle(n[:, 0], surface.normals[corner]).max()
+
+    u = (np.arange(samples_per_edge) + 0.5) / samples_per_edge
+    g1, gap = 0.0, 0.0
+    # shared mesh edges: sub-patch k of each adjacent element, edge t = 0
+    from .mesh import edge_face_table
+
+    ef = edge_face_table(surface.face_edges, len(surface.edges))
+    both = (ef >= 0).all(axis=1)
+    if both.any():
+        e = np.nonzero(both)[0]
+        sides = []
+        for c in range(2):
+            t = ef[e, c]
+            k = np.argmax(surface.face_edges[t] == e[:, None], axis=1)
+            fwd = surface.face_edge_forward[t, k]
+            uu = np.where(fwd[:, None], u[None, :], 1 - u[None, :])  # param from edge start
+            rst = np.stack([1 - uu, uu, np.zeros_like(uu)], axis=-1)
+            sides.append(_points_normals(P[t, k], rst))
+        gap = max(gap, np.linalg.norm(sides[0][0] - sides[1][0], axis=-1).max() / size)
+        g1 = max(g1, _angle(sides[0][1], sides[1][1]).max())
+    # inner edges: r = 0 of sub-patch l against s = 0 of sub-patch l+1
+    for l in range(3):
+        a = np.broadcast_to(np.stack([0 * u, 1 - u, u], axis=-1), (T, len(u), 3))
+        b = np.broadcast_to(np.stack([1 - u, 0 * u, u], axis=-1), (T, len(u), 3))
+        xa, na = _points_normals(P[:, l], a)
+        xb, nb = _points_normals(P[:, (l + 1) % 3], b)
+        gap = max(gap, np.linalg.norm(xa - xb, axis=-1).max() / size)
+        g1 = max(g1, _angle(na, nb).max())
+    # LN property inside: derivative normal parallel to the linear field
+    rng = np.random.default_rng(0)
+    rs = rng.dirichlet(np.ones(3), size=16)
+    x1x2 = surface.surface_normal(rs)
+    N = surface.normal_field(rs)
+    ln = _angle(x1x2, N).max()
+    return Exactness(float(interp), float(nang), float(g1), float(gap), float(ln), samples_per_edge)
+
+
+def sample_points(surface, n_per_patch: int = 4, seed: int = 0):
+    """Random points on every sub-patch with their barycentric parameters."""
+    rng = np.random.default_rng(seed)
+    rst = rng.dirichlet(np.ones(3), size=n_per_patch)
+    return rst, tri_eval(surface.patches, rst, 4)

@@ -1,0 +1,314 @@
+"""Build an LN spline surface from a mesh: edge cubics, macro elements, certificate, repair.
+
+Pipeline (vectorised over elements; the repair steps only touch the few folded ones):
+
+1. edge cubics (26)–(27) for every mesh edge; every element's sub-patches (19)–(23),
+   (9) and (33) with the paper's defaults (unit normals, centre normal = mean);
+2. exact Bernstein certificate of J = (x_1 × x_2)·N for every sub-patch;
+3. folded elements: tilt the centre normal inside the affine plane of the vertex normals
+   (J at the element's outer corners is linear in it: a small LP per element), re-solve
+   and re-certify;
+4. still folded: rescale the normals of the offending vertices (changes the edge cubics
+   of every element around them; all of those are re-solved and re-certified);
+5. what remains is reported (element index and vertices).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..bernstein import elevate_curve
+from ..errors import ConstructionError
+from . import regularity as rg
+from .boundary import edge_cubics
+from .macro import solve_elements
+from .surface import (
+    FAILED,
+    FOLDED,
+    REGULAR,
+    REPAIRED_CENTRE,
+    REPAIRED_LENGTHS,
+    STATUS_NAMES,
+    UNDECIDED,
+    LNSurface,
+)
+
+RESIDUAL_TOL = 1e-9  # relative LN residual above which an element counts as failed
+PARABOLIC_DET = 1e-6  # |det(m0, m1, m2)| of unit normals below this: (nearly) parabolic
+_ALPHA_SAMPLES = np.array([[0.5, 0.25, 0.25], [0.25, 0.5, 0.25], [0.25, 0.25, 0.5]])
+_LENGTH_FACTORS = (0.85, 1.2, 0.7, 1.4, 0.6, 1.7)
+
+
+def _sub_patch_normals(normals4: np.ndarray) -> np.ndarray:
+    """(T, 3, 3, 3): n1, n2, n3 of sub-patch l = (m[(l+1)%3], m[(l+2)%3], c), eq. (19)."""
+    order = np.array([[1, 2, 3], [2, 0, 3], [0, 1, 3]])
+    return normals4[:, order]
+
+
+def _element_fixed(cubics, face_edges, forward):
+    """(T, 15, 3) outer-boundary points: the degree-elevated edge cubics, oriented."""
+    q = elevate_curve(cubics)[face_edges]  # (T, 3, 5, 3)
+    q = np.where(forward[..., None, None], q, q[:, :, ::-1])
+    return q.reshape(len(face_edges), 15, 3)
+
+
+def _solve_and_certify(fixed, normals4):
+    patches, resid = solve_elements(fixed, normals4)
+    pn = _sub_patch_normals(normals4)
+    J = rg.jacobian_coefficients(patches, pn).reshape(-1, 36)
+    finite = np.isfinite(J).all(axis=1)
+    scale = np.where(finite, np.abs(np.where(np.isfinite(J), J, 0)).max(axis=1), 1.0)
+    scale = np.maximum(scale, 1e-300)
+    status_p = np.full(len(J), rg.FOLDED)
+    jmin = np.full(len(J), -np.inf)
+    if finite.any():
+        status_p[finite], jmin[finite] = rg.certify(J[finite], scale[finite])
+    T = len(fixed)
+    status_p = status_p.reshape(T, 3)
+    status = np.full(T, REGULAR)
+    status[(status_p == rg.UNDECIDED).any(axis=1)] = UNDECIDED
+    status[(status_p == rg.FOLDED).any(axis=1)] = FOLDED
+    status[~(resid < RESIDUAL_TOL)] = FAILED
+    return patches, pn, status, resid, jmin.reshape(T, 3)
+
+
+def _corner_jacobians(fixed, normals4):
+    """J at the six outer corners of each element (2 per sub-patch), relative scale."""
+    patches, _ = solve_elements(fixed, normals4)
+    J = rg.jacobian_coefficients(patches, _sub_patch_normals(normals4))  # (T, 3, 36)
+    return J[:, :, rg.corner_positions()[:2]].reshape(len(fixed), 6)
+
+
+def _lp_alpha(Jmat: np.ndarray) -> np.ndarray | None:
+    """α (Σα = 1) with positive outer-corner Jacobians, as close to 1/3 as a margin allows.
+
+    Jmat (6, 3): corner values are Jmat @ α (linear in the centre normal).
+    Returns None when no direction of the centre normal makes them all positive.
+    """
+    from scipy.optimize import linprog
+
+    s = np.maximum(np.abs(Jmat).max(axis=1), 1e-300)
+    Jn = Jmat / s[:, None]
+    # 1) maximise the margin t: Jn α >= t, Σα = 1, α in a box around 1/3
+    c = np.array([0, 0, 0, -1.0])
+    A_ub = np.hstack([-Jn, np.ones((6, 1))])
+    bounds = [(-1.0, 2.0)] * 3 + [(None, 1.0)]
+    r = linprog(c, A_ub=A_ub, b_ub=np.zeros(6), A_eq=[[1, 1, 1, 0]], b_eq=[1], bounds=bounds)
+    if not r.success or r.x[3] <= 1e-9:
+        return None
+    margin = 0.5 * r.x[3]
+    # 2) closest to the mean: min Σ|α - 1/3| subject to Jn α >= margin
+    third = np.full(3, 1 / 3)
+    c2 = np.concatenate([np.zeros(3), np.ones(3)])
+    A2 = np.vstack(
+        [
+            np.hstack([-Jn, np.zeros((6, 3))]),
+            np.hstack([np.eye(3), -np.eye(3)]),
+            np.hstack([-np.eye(3), -np.eye(3)]),
+        ]
+    )
+    b2 = np.concatenate([-margin * np.ones(6), third, -third])
+    r2 = linprog(
+        c2, A_ub=A2, b_ub=b2, A_eq=[[1, 1, 1, 0, 0, 0]], b_eq=[1],
+        bounds=[(-1.0, 2.0)] * 3 + [(0, None)] * 3,
+    )
+    return r2.x[:3] if r2.success else r.x[:3]
+
+
+class _State:
+    """Mutable working arrays of the build (vectorised; repairs edit slices)."""
+
+    def __init__(self, V, N, faces, edges, face_edges, forward):
+        self.V, self.N, self.faces = V, N, faces
+        self.edges, self.face_edges, self.forward = edges, face_edges, forward
+        T = len(faces)
+        self.scale = np.ones(len(V))
+        self.alpha = np.full((T, 3), 1 / 3)
+
+    def cubics(self, edge_ids=None):
+        e = self.edges if edge_ids is None else self.edges[edge_ids]
+        m = self.N * self.scale[:, None]
+        cub, parallel = edge_cubics(self.V[e[:, 0]], self.V[e[:, 1]], m[e[:, 0]], m[e[:, 1]])
+        return cub, parallel
+
+    def normals4(self, tri_ids):
+        m = (self.N * self.scale[:, None])[self.faces[tri_ids]]  # (t, 3, 3)
+        c = np.einsum("ti,tid->td", self.alpha[tri_ids], m)
+        return np.concatenate([m, c[:, None]], axis=1)
+
+
+def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, progress=None):
+    """LN spline surface interpolating the mesh vertices and normals exactly.
+
+    Args:
+        mesh: a validated :class:`lnsurf_cad.mesh.Mesh` (counter-clockwise triangles,
+            unit normals).
+        repair: use the free choices (centre normal direction, normal lengths) on
+            elements that fold with the paper's defaults.
+        allow_folds: return the surface even when some elements stay folded (they are
+            flagged in ``status``); otherwise raise :class:`ConstructionError`.
+        progress: optional callable(stage: str, fraction: float) for progress bars.
+
+    Returns:
+        The :class:`LNSurface`.
+
+    Raises:
+        ConstructionError: elements that stay folded or have no solution.
+    """
+    from ..mesh import mesh_edges
+
+    t0 = time.perf_counter()
+    V = np.asarray(mesh.vertices, float)
+    N = np.asarray(mesh.normals, float)
+    faces = np.asarray(mesh.faces, np.int64)
+    edges, face_edges, forward, _counts = mesh_edges(faces)
+    st = _State(V, N, faces, edges, face_edges, forward)
+    notes: list[str] = []
+    report = lambda s, f: progress(s, f) if progress else None  # noqa: E731
+
+    report("edge curves", 0.0)
+    cubics, parallel = st.cubics()
+    report("macro elements", 0.1)
+    T = len(faces)
+    all_t = np.arange(T)
+    fixed = _element_fixed(cubics, face_edges, forward)
+    patches, pn, status, resid, jmin = _solve_and_certify(fixed, st.normals4(all_t))
+    report("certificate", 0.8)
+    n_default_bad = int((status != REGULAR).sum())
+
+    n_centre = n_len = 0
+    if repair and n_default_bad:
+        n_centre = _repair_centre(st, cubics, patches, pn, status, resid, jmin)
+        report("repair", 0.9)
+        if ((status == FOLDED) | (status == UNDECIDED)).any():
+            cubics, n_len = _repair_lengths(st, cubics, patches, pn, status, resid, jmin)
+
+    det = np.abs(np.linalg.det(N[faces]))
+    parabolic = np.nonzero(det < PARABOLIC_DET)[0]
+    if len(parabolic):
+        notes.append(
+            f"{len(parabolic)} parabolic element(s) (|det(m0,m1,m2)| < {PARABOLIC_DET:g}, "
+            f"min {det.min():.2e}): LN patches there are parabolic everywhere (Remark 1), "
+            f"no exact offset; first: {', '.join(map(str, parabolic[:8]))}"
+        )
+    if parallel.any():
+        notes.append(f"{int(parallel.sum())} edge(s) with parallel normals: straight, planar")
+    if n_default_bad:
+        notes.append(
+            f"{n_default_bad} element(s) not regular with the paper's defaults; "
+            f"repaired by tilting the centre normal: {n_centre}, "
+            f"by rescaling vertex normals: {n_len}"
+        )
+    bad = np.nonzero(status >= FOLDED)[0]
+    surface = LNSurface(
+        vertices=V, normals=N, faces=faces, normal_scale=st.scale.copy(),
+        centre_alpha=st.alpha.copy(), edges=edges, face_edges=face_edges,
+        face_edge_forward=forward, edge_cubics=cubics, patches=patches, patch_normals=pn,
+        status=status, ln_residual=resid, jacobian_min=jmin, notes=tuple(notes),
+    )
+    notes.append(f"LN construction {time.perf_counter() - t0:.2f} s")
+    object.__setattr__(surface, "notes", tuple(notes))
+    if len(bad) and not allow_folds:
+        raise ConstructionError(_bad_message(surface, bad), elements=bad)
+    report("done", 1.0)
+    return surface
+
+
+def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:
+    parts = []
+    for t in bad[:6]:
+        a, b, c = surface.faces[t]
+        parts.append(f"element {t} (vertices {a}, {b}, {c}): {STATUS_NAMES[int(surface.status[t])]}")
+    more = f" and {len(bad) - 6} more" if len(bad) > 6 else ""
+    return (
+        f"{len(bad)} of {surface.n_elements} LN elements are not regular: "
+        + "; ".join(parts) + more
+        + " — refine the mesh there, or pass --allow-folds to write it flagged"
+    )
+
+
+def _repair_centre(st, cubics, patches, pn, status, resid, jmin) -> int:
+    """Tilt the centre normal of folded elements (notes: ln-regularity.md, step 2)."""
+    bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
+    if len(bad) == 0:
+        return 0
+    fixed = _element_fixed(cubics, st.face_edges[bad], st.forward[bad])
+    m = (st.N * st.scale[:, None])[st.faces[bad]]
+    samples = []
+    for a in _ALPHA_SAMPLES:
+        c = np.einsum("i,tid->td", a, m)
+        samples.append(_corner_jacobians(fixed, np.concatenate([m, c[:, None]], axis=1)))
+    Js = np.stack(samples, axis=2)  # (F, 6, 3): corner values at the three samples
+    Jmat = Js @ np.linalg.inv(_ALPHA_SAMPLES.T)  # corner values = Jmat @ α
+    repaired = 0
+    new_alpha = st.alpha[bad].copy()
+    for i in range(len(bad)):
+        if not np.isfinite(Jmat[i]).all():
+            continue
+        a = _lp_alpha(Jmat[i])
+        if a is not None:
+            new_alpha[i] = a
+    old = st.alpha[bad].copy()
+    st.alpha[bad] = new_alpha
+    p2, pn2, s2, r2, j2 = _solve_and_certify(fixed, st.normals4(bad))
+    ok = s2 == REGULAR
+    sel = bad[ok]
+    patches[sel], pn[sel], resid[sel], jmin[sel] = p2[ok], pn2[ok], r2[ok], j2[ok]
+    status[sel] = REPAIRED_CENTRE
+    st.alpha[bad[~ok]] = old[~ok]
+    repaired = int(ok.sum())
+    return repaired
+
+
+def _repair_lengths(st, cubics, patches, pn, status, resid, jmin):
+    """Rescale vertex normals around still-folded elements (step 3), greedily."""
+    n_fixed = 0
+    V2T = _vertex_triangles(st.faces, len(st.V))
+    for _round in range(2):
+        bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
+        if len(bad) == 0:
+            break
+        for t in bad:
+            if status[t] < FOLDED:
+                continue  # fixed meanwhile by a neighbour's change
+            for v in st.faces[t]:
+                if _try_vertex_lengths(st, int(v), V2T, cubics, patches, pn, status, resid, jmin):
+                    n_fixed += 1
+                    break
+    return cubics, n_fixed
+
+
+def _vertex_triangles(faces, n_vertices):
+    order = np.argsort(faces.ravel(), kind="stable")
+    counts = np.bincount(faces.ravel(), minlength=n_vertices)
+    start = np.concatenate([[0], np.cumsum(counts)])
+    return order // 3, start
+
+
+def _try_vertex_lengths(st, v, V2T, cubics, patches, pn, status, resid, jmin) -> bool:
+    tri_of, start = V2T
+    tris = tri_of[start[v] : start[v + 1]]
+    # every element around v uses an edge at v; neighbours of those do not change
+    edge_ids = np.unique(st.face_edges[tris])
+    before_bad = int((status[tris] >= FOLDED).sum())
+    old = st.scale[v]
+    for f in _LENGTH_FACTORS:
+        st.scale[v] = old * f
+        cub, _ = st.cubics(edge_ids)
+        trial = cubics.copy()
+        trial[edge_ids] = cub
+        fixed = _element_fixed(trial, st.face_edges[tris], st.forward[tris])
+        p2, pn2, s2, r2, j2 = _solve_and_certify(fixed, st.normals4(tris))
+        after_bad = int((s2 >= FOLDED).sum())
+        if after_bad < before_bad and not (s2[status[tris] < FOLDED] >= FOLDED).any():
+            cubics[edge_ids] = cub
+            patches[tris], pn[tris], resid[tris], jmin[tris] = p2, pn2, r2, j2
+            was_bad = status[tris] >= FOLDED
+            status[tris] = np.where(
+                s2 == REGULAR, np.where(was_bad, REPAIRED_LENGTHS, status[tris]), s2
+            )
+            return after_bad == 0
+    st.scale[v] = old
+    return False
