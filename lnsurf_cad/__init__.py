@@ -1,3 +1,55 @@
-"""lnsurf_cad: exact CAD surfaces from points with normals (LN splines, LINNOR)."""
+"""lnsurf_cad: exact CAD surfaces from points with normals.
+
+The core (this package, numpy/scipy only) builds LN spline surfaces (Jüttler–Sampoli
+quartic Clough–Tocher macro elements with a linear normal field, whose offsets are
+exactly rational) and returns plain data.  CAD kernels are reached through adapters:
+``lnsurf_cad.occ`` (OCP/OCCT, CadQuery, build123d) and the FreeCAD workbench.
+
+Typical use::
+
+    import lnsurf_cad
+    mesh = lnsurf_cad.read_mesh("part.obj")
+    surface = lnsurf_cad.interpolate(mesh)          # LNSurface (Bézier nets as numpy)
+    description = surface.to_shell_description()    # kernel-neutral faces/edges
+"""
+
+from __future__ import annotations
+
+from .errors import ConstructionError, InputError, LNSurfError
+from .mesh import Mesh, read_mesh, validate_mesh
 
 __version__ = "0.1.0"
+
+__all__ = [
+    "ConstructionError",
+    "InputError",
+    "LNSurfError",
+    "Mesh",
+    "interpolate",
+    "read_mesh",
+    "validate_mesh",
+]
+
+
+def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: bool = False,
+                progress=None):
+    """Interpolate a mesh's vertices and normals by a G¹ spline surface.
+
+    Args:
+        mesh: a :class:`Mesh` (validated with :func:`validate_mesh` if not already).
+        method: ``"ln"`` (Jüttler–Sampoli LN macro elements).
+        repair: use the construction's free choices where the defaults fold.
+        allow_folds: return a surface with folded elements flagged instead of raising.
+        progress: optional callable(stage, fraction).
+
+    Returns:
+        :class:`lnsurf_cad.ln.surface.LNSurface`.
+
+    Raises:
+        InputError: the mesh is unusable; ConstructionError: elements stay folded.
+    """
+    if method != "ln":
+        raise InputError(f"unknown method {method!r} (available: ln)")
+    from .ln.build import interpolate_ln
+
+    return interpolate_ln(mesh, repair=repair, allow_folds=allow_folds, progress=progress)

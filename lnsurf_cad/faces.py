@@ -20,6 +20,9 @@ Conventions:
 * ``pcurve_uv[f, m]`` = (uv at edge parameter 0, uv at edge parameter 1): the pcurve is
   the straight segment between them, parametrised linearly on [0, 1], so that
   surface(pcurve(t)) == curve(t) exactly (same parameter).
+* ``edge_degenerate[e]`` marks an edge whose 3D image is a single point (a collapsed side
+  of a face's parameter square, like the apex of a cone): it has no 3D curve (its
+  ``edge_poles`` all equal the vertex), both ends at the same vertex, and only a pcurve.
 """
 
 from __future__ import annotations
@@ -91,7 +94,9 @@ class ShellDescription:
         edge_poles: (E, k+1, 3) Bézier control points of each edge curve (degree k).
         edge_weights: (E, k+1) weights or None.
         blocks: face blocks.
-        boundary_edges: (B,) edges used by a single face (free edges of an open shell).
+        boundary_edges: (B,) edges used by a single face (free edges of an open shell),
+            degenerate edges excluded.
+        edge_degenerate: (E,) bool or None: edges collapsed to a point (see module doc).
     """
 
     name: str
@@ -101,6 +106,7 @@ class ShellDescription:
     edge_weights: np.ndarray | None
     blocks: tuple[FaceBlock, ...]
     boundary_edges: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    edge_degenerate: np.ndarray | None = None
 
     @property
     def n_faces(self) -> int:
