@@ -1,0 +1,43 @@
+"""Atomic output files: write to a temporary file beside the target, rename at the end.
+
+A failed or interrupted write leaves neither a partial file nor a damaged older file.
+Used by every writer of the package (STEP through OCP or FreeCAD, meshes, reports).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+
+from .errors import InputError
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
+    """Yield a temporary path in the target's directory; rename it onto ``path`` on success.
+
+    Args:
+        path: final file path.
+        suffix: ending of the temporary name (some writers choose the format by it,
+            e.g. ``.step``).
+
+    Raises:
+        InputError: the target directory does not exist or is not writable.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(f"{path}: output folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=".lnsurf-", suffix=suffix or os.path.splitext(path)[1],
+                               dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        if not os.path.exists(tmp) or os.path.getsize(tmp) == 0:
+            raise InputError(f"{path}: the writer produced no data")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
