@@ -104,3 +104,49 @@ def sample_points(surface, n_per_patch: int = 4, seed: int = 0):
     rng = np.random.default_rng(seed)
     rst = rng.dirichlet(np.ones(3), size=n_per_patch)
     return rst, tri_eval(surface.patches, rst, 4)
+
+
+def _bezier_curve_eval(poles, weights, t):
+    from .bernstein import bernstein_1d
+
+    n = poles.shape[-2] - 1
+    B = bernstein_1d(n, t)  # (M, n+1)
+    if weights is None:
+        return np.einsum("mi,eid->emd", B, poles)
+    hw = np.einsum("mi,ei,eid->emd", B, weights, poles)
+    return hw / np.einsum("mi,ei->em", B, weights)[..., None]
+
+
+def _bezier_surface_eval(poles, weights, uv):
+    """Evaluate single-span Bézier tensor faces: poles (F, nu, nv, 3), uv (F, M, 2)."""
+    from .bernstein import bernstein_1d
+
+    nu, nv = poles.shape[1] - 1, poles.shape[2] - 1
+    Bu = bernstein_1d(nu, uv[..., 0])  # (F, M, nu+1)
+    Bv = bernstein_1d(nv, uv[..., 1])
+    if weights is None:
+        return np.einsum("fma,fmb,fabd->fmd", Bu, Bv, poles)
+    hw = np.einsum("fma,fmb,fab,fabd->fmd", Bu, Bv, weights, poles)
+    return hw / np.einsum("fma,fmb,fab->fm", Bu, Bv, weights)[..., None]
+
+
+def shell_edge_gap(desc, samples: int = 7) -> float:
+    """Max distance between each face's boundary (surface at its pcurve) and the shared
+    3D edge curve, over all faces and loop edges, relative to the model size.
+
+    This is the distance at which adjacent faces meet along their common edges.
+    """
+    t = (np.arange(samples) + 0.5) / samples
+    size = max(desc.bbox_diagonal(), 1e-300)
+    worst = 0.0
+    for blk in desc.blocks:
+        F, L = blk.loop_edges.shape
+        a, b = blk.pcurve_uv[:, :, 0], blk.pcurve_uv[:, :, 1]  # (F, L, 2)
+        uv = a[:, :, None, :] + (b - a)[:, :, None, :] * t[None, None, :, None]
+        xs = _bezier_surface_eval(blk.poles, blk.weights, uv.reshape(F, L * samples, 2))
+        xs = xs.reshape(F, L, samples, 3)
+        e = blk.loop_edges.ravel()
+        w = None if desc.edge_weights is None else desc.edge_weights[e]
+        xc = _bezier_curve_eval(desc.edge_poles[e], w, t).reshape(F, L, samples, 3)
+        worst = max(worst, float(np.linalg.norm(xs - xc, axis=-1).max()))
+    return worst / size
