@@ -1,0 +1,184 @@
+"""Command line: ``lnsurf-cad interpolate INPUT -o OUT.step [--offset D ...]``.
+
+Errors in the input or in the construction end with a one-line message on stderr and a
+non-zero exit status, never a traceback, and never a partial or overwritten output file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from . import __version__
+from .errors import LNSurfError
+
+EXIT_INPUT = 2
+EXIT_INTERNAL = 3
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="lnsurf-cad",
+        description="Exact CAD surfaces from points with normals (LN splines) and their "
+        "exact rational offsets, written as STEP.",
+    )
+    p.add_argument("--version", action="version", version=f"lnsurf-cad {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+    ip = sub.add_parser(
+        "interpolate",
+        help="interpolate a mesh with normals (OBJ/PLY/STL) and write STEP",
+        description="Interpolate every vertex and normal of a triangle mesh by a G1 LN spline "
+        "surface (a shell of trimmed B-spline faces) and write it, and optionally its exact "
+        "offsets, to one STEP file.",
+    )
+    ip.add_argument("input", help="mesh file: OBJ (v/vn/f), PLY with normals, or STL")
+    ip.add_argument("-o", "--output", required=True, help="output STEP file")
+    ip.add_argument("--method", default="ln", choices=["ln"], help="construction (default: ln)")
+    ip.add_argument(
+        "--offset", type=float, action="append", default=[], metavar="D",
+        help="also write the exact offset at distance D (positive along the normals); "
+        "repeat for several",
+    )
+    ip.add_argument("--allow-folds", action="store_true",
+                    help="write the surface even if some elements stay folded (flagged)")
+    ip.add_argument("--no-repair", action="store_true",
+                    help="use the paper's defaults only (no centre/length repair)")
+    ip.add_argument("--schema", default="AP214", choices=["AP214", "AP242"],
+                    help="STEP application protocol (default AP214)")
+    ip.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
+    ip.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    return p
+
+
+class _Progress:
+    """tqdm bar on stderr that appears only for work longer than about a second."""
+
+    def __init__(self, enabled: bool):
+        self.bar = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=100, file=sys.stderr, delay=1.0, leave=False,
+                                bar_format="{desc:<18} {bar} {percentage:3.0f}% {elapsed}")
+            except ImportError:  # pragma: no cover
+                self.bar = None
+
+    def __call__(self, stage: str, fraction: float):
+        if self.bar is not None:
+            self.bar.set_description_str(stage)
+            self.bar.n = int(100 * fraction)
+            self.bar.refresh()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _interpolate(args) -> int:
+    from . import interpolate, read_mesh
+    from .checks import measure_ln, shell_edge_gap
+
+    times = {}
+    prog = _Progress(not args.quiet)
+    try:
+        t = time.perf_counter()
+        mesh = read_mesh(args.input)
+        times["read"] = time.perf_counter() - t
+
+        def stage(name, f):
+            prog(name, 0.05 + 0.5 * f)
+
+        t = time.perf_counter()
+        surface = interpolate(mesh, method=args.method, repair=not args.no_repair,
+                              allow_folds=args.allow_folds, progress=stage)
+        times["core"] = time.perf_counter() - t
+        bodies = [surface.to_shell_description("base")]
+        offsets = []
+        if args.offset:
+            from .ln.offset import forward_error, offset_family
+
+            prog("offsets", 0.6)
+            t = time.perf_counter()
+            fam = offset_family(surface)
+            for d in args.offset:
+                off = fam.at(d)
+                desc = off.to_shell_description(f"offset {d:g}")
+                offsets.append((d, off, desc, forward_error(off)[0], off.self_intersections()))
+                bodies.append(desc)
+            times["offsets"] = time.perf_counter() - t
+        prog("OCCT shells", 0.7)
+        from .occ import build_shell, write_step
+
+        t = time.perf_counter()
+        shapes = [(b.name, build_shell(b)) for b in bodies]
+        times["occt"] = time.perf_counter() - t
+        prog("STEP", 0.85)
+        t = time.perf_counter()
+        write_step(shapes, args.output, schema=args.schema)
+        times["step"] = time.perf_counter() - t
+    finally:
+        prog.close()
+    if not args.quiet:
+        ex = measure_ln(surface)
+        gaps = [shell_edge_gap(b) for b in bodies]
+        _summary(args, mesh, surface, bodies, offsets, ex, gaps, times)
+    return 0
+
+
+def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times):
+    import numpy as np
+
+    from .ln.surface import STATUS_NAMES
+
+    out = sys.stdout
+    size = surface.bbox_diagonal()
+    counts = np.bincount(surface.status, minlength=len(STATUS_NAMES))
+    print(f"lnsurf-cad {__version__}: {args.input} -> {args.output}", file=out)
+    print(f"  mesh        {mesh.n_vertices} vertices, {mesh.n_faces} triangles, "
+          f"model size {size:.4g}", file=out)
+    for note in tuple(mesh.notes) + tuple(surface.notes):
+        print(f"  note        {note}", file=out)
+    status = ", ".join(f"{STATUS_NAMES[k]} {c}" for k, c in enumerate(counts) if c)
+    print(f"  elements    {surface.n_elements} macro elements: {status}", file=out)
+    for b, g in zip(bodies, gaps):
+        print(f"  body        '{b.name}': {b.n_faces} faces, edge gap {g:.1e} x size", file=out)
+    print(f"  exactness   interpolation {ex.interpolation_error:.1e} x size, vertex normals "
+          f"{ex.normal_angle:.1e} rad, G1 angle {ex.g1_angle:.1e} rad, LN {ex.ln_angle:.1e} rad",
+          file=out)
+    for d, off, _desc, err, si in offsets:
+        warn = f", WARNING: singular/self-intersecting at {len(si)} element(s)" if len(si) else ""
+        print(f"  offset {d:<+8g} forward error {err:.1e} x size (exact rational, degree 10)"
+              f"{warn}", file=out)
+    tt = ", ".join(f"{k} {v:.2f}s" for k, v in times.items())
+    print(f"  time        {tt}", file=out)
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``lnsurf-cad`` console script."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "interpolate":
+            return _interpolate(args)
+    except LNSurfError as e:
+        print(f"lnsurf-cad: error: {_one_line(str(e))}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("lnsurf-cad: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - the CLI never shows a traceback by default
+        if getattr(args, "debug", False):
+            raise
+        print(f"lnsurf-cad: internal error: {type(e).__name__}: {_one_line(str(e))} "
+              f"(rerun with --debug)", file=sys.stderr)
+        return EXIT_INTERNAL
+    return 1
+
+
+def _one_line(s: str) -> str:
+    return " ".join(s.split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
