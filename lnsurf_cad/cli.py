@@ -67,9 +67,8 @@ class _Progress:
 
     def __call__(self, stage: str, fraction: float):
         if self.bar is not None:
-            self.bar.set_description_str(stage)
-            self.bar.n = int(100 * fraction)
-            self.bar.refresh()
+            self.bar.set_description_str(stage, refresh=False)
+            self.bar.update(max(0, int(100 * fraction) - self.bar.n))  # respects delay
 
     def close(self):
         if self.bar is not None:

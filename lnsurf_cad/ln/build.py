@@ -15,8 +15,6 @@ Pipeline (vectorised over elements; the repair steps only touch the few folded o
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from ..bernstein import elevate_curve
@@ -159,7 +157,6 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     """
     from ..mesh import mesh_edges
 
-    t0 = time.perf_counter()
     V = np.asarray(mesh.vertices, float)
     N = np.asarray(mesh.normals, float)
     faces = np.asarray(mesh.faces, np.int64)
@@ -208,8 +205,6 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         face_edge_forward=forward, edge_cubics=cubics, patches=patches, patch_normals=pn,
         status=status, ln_residual=resid, jacobian_min=jmin, notes=tuple(notes),
     )
-    notes.append(f"LN construction {time.perf_counter() - t0:.2f} s")
-    object.__setattr__(surface, "notes", tuple(notes))
     if len(bad) and not allow_folds:
         raise ConstructionError(_bad_message(surface, bad), elements=bad)
     report("done", 1.0)

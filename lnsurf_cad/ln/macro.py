@@ -221,7 +221,7 @@ def solve_elements(fixed: np.ndarray, normals4: np.ndarray):
     return patches, resid
 
 
-CHUNK = 2048  # elements per batch: keeps the working set in cache
+CHUNK = 256  # elements per batch: keeps the working set in cache (measured best)
 
 
 def _solve_chunk(fixed: np.ndarray, normals4: np.ndarray):

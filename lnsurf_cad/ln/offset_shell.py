@@ -109,10 +109,12 @@ def offset_shell_description(off, name: str) -> ShellDescription:
     degenerate[base_d:] = True
 
     # faces: (t, l, q) -> 6T faces; poles from the exact Duffy rewrite
-    Tm = duffy_matrix(DEG)
-    wts = np.einsum("abn,tlqn->tlqab", Tm, den).reshape(-1, DEG + 1, DEG + 1)
-    hom = np.einsum("abn,tlqnd->tlqabd", Tm, num).reshape(-1, DEG + 1, DEG + 1, 3)
-    poles = hom / wts[..., None]
+    Tm = duffy_matrix(DEG).reshape((DEG + 1) ** 2, -1)  # (121, 66)
+    n2 = (DEG + 1) ** 2
+    wts = (den.reshape(-1, 66) @ Tm.T).reshape(-1, DEG + 1, DEG + 1)
+    numf = num.reshape(-1, 66, 3)
+    hom = (Tm @ numf.transpose(1, 0, 2).reshape(66, -1)).reshape(n2, -1, 3)
+    poles = (hom.transpose(1, 0, 2) / wts.reshape(-1, n2, 1)).reshape(-1, DEG + 1, DEG + 1, 3)
     F = 6 * T
     ft = np.repeat(np.arange(T), 6)
     fl = np.tile(np.repeat(np.arange(3), 2), T)

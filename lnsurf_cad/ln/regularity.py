@@ -35,6 +35,13 @@ def jacobian_coefficients(patches: np.ndarray, patch_normals: np.ndarray) -> np.
     lead = patches.shape[:-2]
     b = patches.reshape(-1, 15, 3)
     nrm = patch_normals.reshape(-1, 3, 3)
+    out = np.empty((len(b), 36))
+    for a in range(0, len(b), 1024):  # blocks that stay in cache
+        out[a : a + 1024] = _jacobian_block(b[a : a + 1024], nrm[a : a + 1024])
+    return out.reshape(lead + (36,))
+
+
+def _jacobian_block(b: np.ndarray, nrm: np.ndarray) -> np.ndarray:
     M = len(b)
     D1, D2, _ = derivative_matrices(4)
     X1 = np.einsum("ab,mbd->mda", D1, b)  # (M, 3, 10): coordinate-major
@@ -56,7 +63,7 @@ def jacobian_coefficients(patches: np.ndarray, patch_normals: np.ndarray) -> np.
     J = np.zeros((M, 36))
     for d in range(3):
         J += (C6[:, d, :, None] * nrm[:, None, :, d]).reshape(M, 84) @ P7
-    return J.reshape(lead + (36,))
+    return J
 
 
 def corner_positions() -> np.ndarray:

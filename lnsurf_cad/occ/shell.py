@@ -402,3 +402,12 @@ def evaluate_faces(shape: TopoDS_Shape, uv: np.ndarray) -> np.ndarray:
             p = surf.Value(u, v)
             out[f, m] = (p.X(), p.Y(), p.Z())
     return out
+
+
+def make_bspline_surface(poles: np.ndarray, weights: np.ndarray | None, layout: BSplineLayout):
+    """One Geom_BSplineSurface from (nu, nv, 3) poles, optional (nu, nv) weights."""
+    nu, nv = poles.shape[:2]
+    factory = _SurfaceFactory(layout, nu, nv, weights is not None)
+    pit = iter(np.asarray(poles, dtype=float).reshape(-1).tolist())
+    wit = None if weights is None else iter(np.asarray(weights, float).reshape(-1).tolist())
+    return factory.make(zip(pit, pit, pit, strict=False), wit)

@@ -1,0 +1,133 @@
+"""Exact rational offsets in the core: (38), forward exactness, d = 0, symmetry, invariance."""
+
+import numpy as np
+import pytest
+from shapes import ellipsoid_patch, icosphere, mesh, random_similarity, saddle_patch, torus_patch
+
+import lnsurf_cad
+from lnsurf_cad import bernstein as bz
+from lnsurf_cad.checks import shell_edge_gap
+from lnsurf_cad.errors import ConstructionError
+from lnsurf_cad.ln.offset import forward_error, offset_family
+from lnsurf_cad.ln.sphere import spherical_triangle_patches
+
+SHAPES = {
+    "ellipsoid-octant": lambda: ellipsoid_patch(9),
+    "torus-outer": lambda: torus_patch(8),
+    "saddle": lambda: saddle_patch(9, 0.1),
+    "sphere-closed": lambda: icosphere(1, 3.0),
+}
+
+
+def _random_normals(p, spread, seed):
+    rng = np.random.default_rng(seed)
+    c = rng.normal(size=(p, 3))
+    c /= np.linalg.norm(c, axis=1, keepdims=True)
+    n = c[:, None, :] + spread * rng.normal(size=(p, 3, 3))
+    return n * rng.uniform(0.3, 3.0, size=(p, 3, 1))  # lengths other than 1 too
+
+
+@pytest.mark.parametrize("spread", [0.05, 0.2, 0.4])
+def test_gramian_ellipsoid_patches(spread):
+    """|U| = W, identity (38) (ρστ)ᵀQ(ρστ) = ξ², (ρ,σ,τ) ≥ 0, shared edge, collapse."""
+    n = _random_normals(500, spread, 7)
+    n1, n2, n3 = n[:, 0], n[:, 1], n[:, 2]
+    S = spherical_triangle_patches(n1, n2, n3)
+    M = np.stack([n1, n2, n3], axis=2)
+    Q = np.einsum("pdi,pdj->pij", M, M)  # Gramian
+    uvw = np.random.default_rng(0).dirichlet(np.ones(3), 40)
+    for key in ("R", "B"):
+        U, W = S[key]
+        Ue, We = bz.tri_eval(U, uvw, 2), bz.tri_eval(W[..., None], uvw, 2)[..., 0]
+        assert np.abs(np.linalg.norm(Ue, axis=-1) / We - 1).max() < 1e-14
+        rho = np.linalg.solve(M[:, None], Ue[..., None])[..., 0]
+        lhs = np.einsum("pmi,pij,pmj->pm", rho, Q, rho)
+        # (38) to 1e-14, up to the round-off of the test's own solve with M (cond(M))
+        cond = np.linalg.cond(M)[:, None]
+        assert (np.abs(lhs / We**2 - 1) <= 1e-14 * np.maximum(1, cond / 10)).all()
+        assert (rho >= -1e-12 * np.abs(rho).max()).all()  # inside the first octant
+        assert W.min() > 0
+    t = np.linspace(0, 1, 9)
+    eR, eB = np.stack([1 - t, 0 * t, t], 1), np.stack([0 * t, 1 - t, t], 1)
+    xR = bz.tri_eval(S["R"][0], eR, 2) / bz.tri_eval(S["R"][1][..., None], eR, 2)
+    xB = bz.tri_eval(S["B"][0], eB, 2) / bz.tri_eval(S["B"][1][..., None], eB, 2)
+    assert np.abs(xR - xB).max() < 1e-13  # R and B share the small circle, same parameter
+    e0 = np.stack([1 - t, t, 0 * t], 1)
+    xc = bz.tri_eval(S["B"][0], e0, 2) / bz.tri_eval(S["B"][1][..., None], e0, 2)
+    a1 = n1 / np.linalg.norm(n1, axis=1, keepdims=True)
+    assert np.abs(xc - a1[:, None]).max() < 1e-14  # the biangle's collapsed side
+
+
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_offsets_are_exact_forward(name):
+    V, F, N = SHAPES[name]()
+    s = lnsurf_cad.interpolate(mesh(V, F, N, random_similarity(11)))
+    fam = offset_family(s)
+    size = s.bbox_diagonal()
+    assert fam.base_error < 1e-13
+    for d in (0.0, 0.01 * size, -0.02 * size, 0.3 * size):
+        rel, _ = forward_error(fam.at(d), samples=8)
+        assert rel <= 1e-12
+    desc = fam.at(0.05 * size).to_shell_description()
+    assert shell_edge_gap(desc) <= 1e-12
+    assert desc.blocks[0].weights.min() > 0  # OCCT needs strictly positive weights
+    base = s.to_shell_description()
+    assert len(desc.boundary_edges) == len(base.boundary_edges)
+
+
+def test_zero_offset_reproduces_base_and_offsets_are_symmetric():
+    V, F, N = ellipsoid_patch(8)
+    s = lnsurf_cad.interpolate(mesh(V, F, N))
+    fam = offset_family(s)
+    uvw = np.random.default_rng(3).dirichlet(np.ones(3), 25)
+    x0 = fam.at(0.0).evaluate(uvw)
+    rst = fam.at(0.0).base_parameters(uvw)
+    B = bz.tri_basis(4, rst)
+    base = np.einsum("tlqmn,tlnd->tlqmd", B, s.patches)
+    size = s.bbox_diagonal()
+    assert np.abs(x0 - base).max() <= 1e-13 * size
+    d = 0.7
+    xp, xm = fam.at(d).evaluate(uvw), fam.at(-d).evaluate(uvw)
+    assert np.abs(xp + xm - 2 * x0).max() <= 1e-13 * size
+    nrm = s.normal_field(np.eye(3))  # unit normal field at sub-patch corners
+    assert np.isfinite(nrm).all()
+    assert np.abs(np.linalg.norm(xp - x0, axis=-1) - d).max() <= 1e-13 * size
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_offsets_are_similarity_invariant(seed):
+    V, F, N = torus_patch(7)
+    s0 = lnsurf_cad.interpolate(mesh(V, F, N))
+    R, t, sc = random_similarity(seed)
+    s1 = lnsurf_cad.interpolate(mesh(V, F, N, (R, t, sc)))
+    d = 0.8
+    uvw = np.random.default_rng(5).dirichlet(np.ones(3), 10)
+    x0 = offset_family(s0).at(d).evaluate(uvw)
+    x1 = offset_family(s1).at(sc * d).evaluate(uvw)
+    assert np.abs(sc * x0 @ R.T + t - x1).max() <= 1e-10 * s1.bbox_diagonal()
+
+
+def test_parabolic_elements_are_refused_by_name():
+    """A plane has linearly dependent normals: no Gramian ellipsoid, no exact offset."""
+    x, y = np.meshgrid(np.linspace(0, 1, 4), np.linspace(0, 1, 4), indexing="ij")
+    V = np.stack([x, y, 0 * x], -1).reshape(-1, 3)
+    from shapes import grid_faces
+
+    N = np.tile([0.0, 0, 1], (len(V), 1))
+    s = lnsurf_cad.interpolate(mesh(V, grid_faces(4, 4), N), allow_folds=True)
+    assert any("parabolic" in n for n in s.notes)
+    with pytest.raises(ConstructionError) as e:
+        offset_family(s)
+    msg = str(e.value)
+    assert "parabolic" in msg and "element 0" in msg and "\n" not in msg
+
+
+def test_large_inner_offset_self_intersects_but_stays_exact():
+    """The paper's Figure 13 example: ellipsoid octant (3.5, 5, 7.5), inner offset 6.5."""
+    V, F, N = ellipsoid_patch(10)
+    s = lnsurf_cad.interpolate(mesh(V, F, N))
+    fam = offset_family(s)
+    inner = fam.at(-6.5)
+    assert forward_error(inner, samples=8)[0] <= 1e-12
+    assert len(inner.self_intersections()) > 0  # reported as a warning by the CLI
+    assert len(fam.at(0.5).self_intersections()) == 0  # below the smallest radius (1.63)

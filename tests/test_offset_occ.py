@@ -1,0 +1,119 @@
+"""Exact offsets through OCCT and STEP: valid shells, OCCT's own evaluation, forward and
+backward distance measured on the faces read back from STEP."""
+
+import numpy as np
+import pytest
+from shapes import ellipsoid_patch, icosphere, mesh, random_similarity
+
+import lnsurf_cad
+from lnsurf_cad.ln.offset import offset_family
+
+pytest.importorskip("OCP")
+
+from OCP.BRep import BRep_Tool  # noqa: E402
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex  # noqa: E402
+from OCP.BRepCheck import BRepCheck_Analyzer  # noqa: E402
+from OCP.BRepExtrema import BRepExtrema_DistShapeShape  # noqa: E402
+from OCP.gp import gp_Pnt  # noqa: E402
+from OCP.ShapeAnalysis import ShapeAnalysis_FreeBounds  # noqa: E402
+from OCP.TopAbs import TopAbs_EDGE  # noqa: E402
+from OCP.TopExp import TopExp_Explorer  # noqa: E402
+from OCP.TopoDS import TopoDS  # noqa: E402
+
+from lnsurf_cad.occ import build_shell, read_step, write_step  # noqa: E402
+from lnsurf_cad.occ.shell import evaluate_faces, face_surfaces  # noqa: E402
+
+
+def _free_edges(shape) -> int:
+    fb = ShapeAnalysis_FreeBounds(shape, 1e-9, False, False)
+    n = 0
+    exp = TopExp_Explorer(fb.GetClosedWires(), TopAbs_EDGE)
+    while exp.More():
+        if not BRep_Tool.Degenerated_s(TopoDS.Edge_s(exp.Current())):
+            n += 1
+        exp.Next()
+    exp = TopExp_Explorer(fb.GetOpenWires(), TopAbs_EDGE)
+    while exp.More():
+        n += 1
+        exp.Next()
+    return n
+
+
+def _duffy(xy):
+    x, y = xy[..., 0], xy[..., 1]
+    return np.stack([(1 - y) * (1 - x), (1 - y) * x, y], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def octant():
+    V, F, N = ellipsoid_patch(7)
+    return lnsurf_cad.interpolate(mesh(V, F, N, random_similarity(5, (0.5, 20))))
+
+
+def test_offset_shell_valid_and_matches_core(octant):
+    s = octant
+    size = s.bbox_diagonal()
+    fam = offset_family(s)
+    base_shell = build_shell(s.to_shell_description())
+    for d in (0.05 * size, -0.03 * size):
+        off = fam.at(d)
+        desc = off.to_shell_description()
+        shell = build_shell(desc)
+        assert BRepCheck_Analyzer(shell).IsValid()
+        assert _free_edges(shell) == _free_edges(base_shell)  # boundary only where the base has
+        # OCCT's evaluation of the faces it built equals the core's rational patches
+        xy = np.random.default_rng(0).random((12, 2)) * 0.98 + 0.01
+        occ = evaluate_faces(shell, xy)  # (F, M, 3) in face order (t, l, piece)
+        core = off.evaluate(_duffy(xy)).reshape(-1, len(xy), 3)
+        assert np.abs(occ - core).max() <= 1e-12 * size
+
+
+def test_closed_offset_is_a_closed_valid_shell():
+    V, F, N = icosphere(1, 4.0)
+    s = lnsurf_cad.interpolate(mesh(V, F, N))
+    desc = offset_family(s).at(0.5).to_shell_description()
+    shell = build_shell(desc)
+    assert BRepCheck_Analyzer(shell).IsValid()
+    assert _free_edges(shell) == 0
+
+
+def test_step_round_trip_forward_and_backward_distance(octant, tmp_path):
+    s = octant
+    size = s.bbox_diagonal()
+    fam = offset_family(s)
+    ds = [0.04 * size, -0.02 * size]
+    bodies = [("base", build_shell(s.to_shell_description("base")))]
+    for d in ds:
+        bodies.append((f"offset {d:g}", build_shell(fam.at(d).to_shell_description())))
+    path = tmp_path / "milling.step"
+    write_step(bodies, path)
+    back = dict(read_step(path))
+    assert set(back) == {name for name, _ in bodies}
+    for name, shape in back.items():
+        assert BRepCheck_Analyzer(shape).IsValid(), name
+    base_back = back["base"]
+    rng = np.random.default_rng(1)
+    for d in ds:
+        shape = back[f"offset {d:g}"]
+        faces = face_surfaces(shape)
+        assert len(faces) == 6 * s.n_elements
+        off = fam.at(d)
+        # forward: the STEP faces' points are x + d n̂ of the base at the same parameter
+        xy = rng.random((6, 2)) * 0.98 + 0.01
+        pts = evaluate_faces(shape, xy).reshape(s.n_elements, 3, 2, len(xy), 3)
+        rst = off.base_parameters(_duffy(xy))
+        from lnsurf_cad.bernstein import tri_basis
+
+        x = np.einsum("tlqmn,tlnd->tlqmd", tri_basis(4, rst), s.patches)
+        Nf = np.einsum("tlqmk,tlkd->tlqmd", rst, s.patch_normals)
+        ref = x + d * Nf / np.linalg.norm(Nf, axis=-1, keepdims=True)
+        assert np.abs(pts - ref).max() <= 1e-9 * size
+        # backward: points sampled on the offset faces lie at |d| from the base shell
+        pick = rng.choice(len(faces), size=25, replace=False)
+        xy1 = rng.random((25, 2)) * 0.9 + 0.05
+        for f, (u, v) in zip(pick, xy1):
+            p = gp_Pnt()
+            faces[f][1].D0(float(u), float(v), p)
+            dist = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(p).Vertex(), base_back)
+            assert dist.IsDone()
+            assert abs(dist.Value() - abs(d)) <= 1e-9 * size
