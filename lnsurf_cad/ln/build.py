@@ -172,6 +172,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     all_t = np.arange(T)
     fixed = _element_fixed(cubics, face_edges, forward)
     patches, pn, status, resid, jmin = _solve_and_certify(fixed, st.normals4(all_t))
+    n_flat = _flat_elements(st, parallel, fixed, patches, pn, status, resid, jmin)
     report("certificate", 0.8)
     n_default_bad = int((status != REGULAR).sum())
 
@@ -192,6 +193,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         )
     if parallel.any():
         notes.append(f"{int(parallel.sum())} edge(s) with parallel normals: straight, planar")
+    if n_flat:
+        notes.append(f"{n_flat} planar element(s) (three parallel normals): exact flat patches")
     if n_default_bad:
         notes.append(
             f"{n_default_bad} element(s) not regular with the paper's defaults; "
@@ -209,6 +212,35 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         raise ConstructionError(_bad_message(surface, bad), elements=bad)
     report("done", 1.0)
     return surface
+
+
+def _flat_elements(st, parallel, fixed, patches, pn, status, resid, jmin) -> int:
+    """Elements with three parallel normals and straight edges are planar: the exact LN
+    element is the flat Clough–Tocher split (constant normal), elevated to degree 4.
+    (The general system is degenerate there: every point in the plane satisfies (9).)"""
+    flat = parallel[st.face_edges].all(axis=1)
+    if not flat.any():
+        return 0
+    t = np.nonzero(flat)[0]
+    V = st.V[st.faces[t]]  # (f, 3, 3)
+    c = V.mean(axis=1)
+    from ..bernstein import tri_indices
+
+    ijk = tri_indices(4) / 4.0  # linear patch: b_ijk = (i r + j s + k t)/4 corners
+    for l in range(3):
+        corners = np.stack([V[:, (l + 1) % 3], V[:, (l + 2) % 3], c], axis=1)
+        patches[t, l] = np.einsum("mk,fkd->fmd", ijk, corners)
+    m = st.N[st.faces[t]]
+    n4 = np.concatenate([m, m.mean(axis=1, keepdims=True)], axis=1)
+    pn[t] = _sub_patch_normals(n4)
+    J = rg.jacobian_coefficients(patches[t], pn[t]).reshape(-1, 36)
+    sc = np.maximum(np.abs(J).max(axis=1), 1e-300)
+    st_p, jm = rg.certify(J, sc)
+    ok = (st_p.reshape(-1, 3) == rg.REGULAR).all(axis=1)
+    status[t] = np.where(ok, REGULAR, FOLDED)
+    resid[t] = 0.0
+    jmin[t] = jm.reshape(-1, 3)
+    return int(len(t))
 
 
 def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:

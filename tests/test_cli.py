@@ -1,0 +1,136 @@
+"""The command line on real files: success, summaries, and every bad input's one-line error
+with nothing written and nothing overwritten."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from shapes import ellipsoid_patch
+
+from lnsurf_cad.cli import main
+from lnsurf_cad.mesh import Mesh, write_obj
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SAMPLES = os.path.join(os.path.dirname(HERE), "samples")
+
+
+def run(args, capsys):
+    code = main(args)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_interpolate_sample_with_offsets(tmp_path, capsys):
+    pytest.importorskip("OCP")
+    out = tmp_path / "oct.step"
+    code, so, se = run(["interpolate", os.path.join(SAMPLES, "ellipsoid_octant.obj"),
+                        "-o", str(out), "--offset", "1", "--offset", "-0.5", "-q"], capsys)
+    assert code == 0 and out.exists() and so == ""
+    from lnsurf_cad.occ import read_step
+
+    names = [n for n, _ in read_step(out)]
+    assert names == ["base", "offset 1", "offset -0.5"]
+    code, so, se = run(["interpolate", os.path.join(SAMPLES, "egg_quarter.obj"),
+                        "-o", str(tmp_path / "egg.step")], capsys)
+    assert code == 0
+    assert "quads split" in so  # the quad split is reported
+    assert "G1 angle" in so and "interpolation" in so
+    for line in so.splitlines():
+        if "G1 angle" in line:
+            g1 = float(line.split("G1 angle")[1].split()[0])
+            assert g1 <= 1e-8
+
+
+def test_console_script_runs_without_traceback(tmp_path):
+    """The installed entry point (python -m) on a missing file: exit 2, one line."""
+    r = subprocess.run([sys.executable, "-m", "lnsurf_cad.cli", "interpolate",
+                        str(tmp_path / "none.obj"), "-o", str(tmp_path / "x.step")],
+                       capture_output=True, text=True, cwd=os.path.dirname(HERE))
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "none.obj" in r.stderr
+
+
+def _obj(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+BAD = {
+    "empty": ("", "empty"),
+    "nan-vertex": ("v 0 0 0\nv 1 0 0\nv nan 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n", "line 3"),
+    "zero-normal": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 0\nf 1//1 2//1 3//1\n", "normal"),
+    "index-range": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 9//1\n", "line 5"),
+    "degenerate": ("v 0 0 0\nv 1 0 0\nv 2 0 0\nvn 0 0 1\nf 1//1 2//1 3//1\n", "face 0"),
+    "repeated-vertex": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 2//1\n", "face 0"),
+    "non-manifold": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nvn 0 0 1\n"
+                     "f 1//1 2//1 3//1\nf 2//1 1//1 4//1\nf 1//1 2//1 5//1\n", "edge"),
+    "normal-against-faces": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvn 0 0 -1\n"
+                             "f 1//1 2//1 3//2\n", "vertex 2"),
+    "parallel-normals-edge": ("v 0 0 0\nv 1 0 0.5\nv 0 1 0\nvn 0 0 1\nvn 0.1 0.1 1\n"
+                              "f 1//1 2//1 3//2\n", "Lemma 5"),
+    "pentagon": ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv -1 0.5 0\nvn 0 0 1\n"
+                 "f 1//1 2//1 3//1 4//1 5//1\n", "line 7"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_one_line_error_and_no_output(case, tmp_path, capsys):
+    text, where = BAD[case]
+    src = _obj(tmp_path / f"{case}.obj", text)
+    out = tmp_path / "out.step"
+    code, so, se = run(["interpolate", src, "-o", str(out)], capsys)
+    assert code == 2, (case, se)
+    lines = [ln for ln in se.splitlines() if ln.strip() and not ln.startswith("\r")]
+    msg = lines[-1]
+    assert msg.startswith("lnsurf-cad: error:") and where in msg, msg
+    assert "Traceback" not in se
+    assert not out.exists()
+    assert not [p for p in os.listdir(tmp_path) if p.startswith(".lnsurf-")]
+
+
+def test_failure_does_not_overwrite_existing_output(tmp_path, capsys):
+    out = tmp_path / "keep.step"
+    out.write_text("precious")
+    src = _obj(tmp_path / "bad.obj", BAD["index-range"][0])
+    code, _, _ = run(["interpolate", src, "-o", str(out)], capsys)
+    assert code == 2 and out.read_text() == "precious"
+
+
+def test_folded_elements_refused_then_flagged(tmp_path, capsys):
+    pytest.importorskip("OCP")
+    a = np.array([3.5, 5.0, 7.5])
+    P = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    P = P / np.linalg.norm(P / a, axis=1, keepdims=True)
+    N = P / a**2
+    src = tmp_path / "coarse.obj"
+    write_obj(src, Mesh.from_arrays(P, np.array([[0, 1, 3], [1, 2, 3], [2, 0, 3]]), N))
+    out = tmp_path / "c.step"
+    code, _, se = run(["interpolate", str(src), "-o", str(out)], capsys)
+    assert code == 2 and "not regular" in se and "element" in se and not out.exists()
+    code, so, _ = run(["interpolate", str(src), "-o", str(out), "--allow-folds"], capsys)
+    assert code == 0 and out.exists() and "folded" in so
+
+
+def test_offset_of_parabolic_surface_is_refused(tmp_path, capsys):
+    x, y = np.meshgrid(np.linspace(0, 1, 3), np.linspace(0, 1, 3), indexing="ij")
+    V = np.stack([x, y, 0 * x], -1).reshape(-1, 3)
+    from shapes import grid_faces
+
+    src = tmp_path / "plane.obj"
+    write_obj(src, Mesh.from_arrays(V, grid_faces(3, 3), np.tile([0.0, 0, 1], (9, 1))))
+    out = tmp_path / "p.step"
+    code, _, se = run(["interpolate", str(src), "-o", str(out), "--offset", "1"], capsys)
+    assert code == 2 and "parabolic" in se and not out.exists()
+
+
+def test_self_intersecting_offset_is_written_with_warning(tmp_path, capsys):
+    pytest.importorskip("OCP")
+    V, F, N = ellipsoid_patch(8)
+    src = tmp_path / "oct.obj"
+    write_obj(src, Mesh.from_arrays(V, F, N))
+    out = tmp_path / "o.step"
+    code, so, _ = run(["interpolate", str(src), "-o", str(out), "--offset", "-6.5"], capsys)
+    assert code == 0 and "WARNING" in so and "self-intersecting" in so
