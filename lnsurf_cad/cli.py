@@ -48,7 +48,24 @@ def _parser() -> argparse.ArgumentParser:
                     help="STEP application protocol (default AP214)")
     ip.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     ip.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    for hook in _extensions():
+        if hasattr(hook, "add_interpolate_options"):
+            hook.add_interpolate_options(ip)
+        if hasattr(hook, "register"):
+            hook.register(sub)
     return p
+
+
+def _extensions():
+    """Optional command modules (previews and reports) that plug into the parser."""
+    mods = []
+    try:
+        from .preview import cli as preview_cli
+
+        mods.append(preview_cli)
+    except ImportError:
+        pass
+    return mods
 
 
 class _Progress:
@@ -119,10 +136,15 @@ def _interpolate(args) -> int:
         times["step"] = time.perf_counter() - t
     finally:
         prog.close()
+    ex = measure_ln(surface)
+    gaps = [shell_edge_gap(b) for b in bodies]
     if not args.quiet:
-        ex = measure_ln(surface)
-        gaps = [shell_edge_gap(b) for b in bodies]
         _summary(args, mesh, surface, bodies, offsets, ex, gaps, times)
+    context = dict(mesh=mesh, surface=surface, bodies=bodies, offsets=offsets, exactness=ex,
+                   edge_gaps=gaps, times=times)
+    for hook in _extensions():
+        if hasattr(hook, "after_interpolate"):
+            hook.after_interpolate(args, context)
     return 0
 
 
@@ -160,6 +182,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "interpolate":
             return _interpolate(args)
+        if hasattr(args, "handler"):  # commands registered by extensions
+            return int(args.handler(args) or 0)
     except LNSurfError as e:
         print(f"lnsurf-cad: error: {_one_line(str(e))}", file=sys.stderr)
         return EXIT_INPUT
