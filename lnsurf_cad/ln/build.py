@@ -36,7 +36,8 @@ from .surface import (
 RESIDUAL_TOL = 1e-9  # relative LN residual above which an element counts as failed
 PARABOLIC_DET = 1e-6  # |det(m0, m1, m2)| of unit normals below this: (nearly) parabolic
 _ALPHA_SAMPLES = np.array([[0.5, 0.25, 0.25], [0.25, 0.5, 0.25], [0.25, 0.25, 0.5]])
-_LENGTH_FACTORS = (0.85, 1.2, 0.7, 1.4, 0.6, 1.7)
+MAX_LENGTH_REPAIRS = 20  # folded elements beyond which the (local, serial) search is skipped
+_LENGTH_FACTORS = (0.85, 1.2, 0.7, 1.4, 0.5, 2.0)
 
 
 def _sub_patch_normals(normals4: np.ndarray) -> np.ndarray:
@@ -180,8 +181,15 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if repair and n_default_bad:
         n_centre = _repair_centre(st, cubics, patches, pn, status, resid, jmin)
         report("repair", 0.9)
-        if ((status == FOLDED) | (status == UNDECIDED)).any():
+        left = int(((status == FOLDED) | (status == UNDECIDED)).sum())
+        if 0 < left <= max(MAX_LENGTH_REPAIRS, 0.02 * T):
             cubics, n_len = _repair_lengths(st, cubics, patches, pn, status, resid, jmin)
+        elif left:
+            notes.append(
+                f"{left} element(s) still folded: too many for the normal-length search "
+                f"(at most {max(MAX_LENGTH_REPAIRS, int(0.02 * T))}); the data or the mesh "
+                "need refining there"
+            )
 
     det = np.abs(np.linalg.det(N[faces]))
     parabolic = np.nonzero(det < PARABOLIC_DET)[0]
@@ -256,37 +264,66 @@ def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:
     )
 
 
-def _repair_centre(st, cubics, patches, pn, status, resid, jmin) -> int:
-    """Tilt the centre normal of folded elements (notes: ln-regularity.md, step 2)."""
-    bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
-    if len(bad) == 0:
-        return 0
-    fixed = _element_fixed(cubics, st.face_edges[bad], st.forward[bad])
-    m = (st.N * st.scale[:, None])[st.faces[bad]]
+def _centre_lp_alphas(fixed, m) -> np.ndarray:
+    """LP choice of the centre-normal weights α for elements (fixed points, normals m).
+
+    J at the element's outer corners is linear in α (ln-regularity.md): it is measured
+    at three α samples, then the LP of :func:`_lp_alpha` runs per element.  Elements
+    without a feasible direction keep α = 1/3 (returned as NaN rows).
+    """
     samples = []
     for a in _ALPHA_SAMPLES:
         c = np.einsum("i,tid->td", a, m)
         samples.append(_corner_jacobians(fixed, np.concatenate([m, c[:, None]], axis=1)))
     Js = np.stack(samples, axis=2)  # (F, 6, 3): corner values at the three samples
     Jmat = Js @ np.linalg.inv(_ALPHA_SAMPLES.T)  # corner values = Jmat @ α
-    repaired = 0
-    new_alpha = st.alpha[bad].copy()
-    for i in range(len(bad)):
-        if not np.isfinite(Jmat[i]).all():
-            continue
-        a = _lp_alpha(Jmat[i])
-        if a is not None:
-            new_alpha[i] = a
-    old = st.alpha[bad].copy()
-    st.alpha[bad] = new_alpha
-    p2, pn2, s2, r2, j2 = _solve_and_certify(fixed, st.normals4(bad))
-    ok = s2 == REGULAR
+    out = np.full((len(fixed), 3), np.nan)
+    for i in range(len(fixed)):
+        if np.isfinite(Jmat[i]).all():
+            a = _lp_alpha(Jmat[i])
+            if a is not None:
+                out[i] = a
+    return out
+
+
+def _solve_with_centre(st, cubics, tris):
+    """Solve elements ``tris`` with their current α; re-solve the non-regular ones with the
+    LP centre normal.  Returns arrays for ``tris`` and the α used (no side effects)."""
+    fixed = _element_fixed(cubics, st.face_edges[tris], st.forward[tris])
+    alpha = st.alpha[tris].copy()
+    m = (st.N * st.scale[:, None])[st.faces[tris]]
+    n4 = np.concatenate([m, np.einsum("ti,tid->td", alpha, m)[:, None]], axis=1)
+    p, pn, status, resid, jmin = _solve_and_certify(fixed, n4)
+    bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
+    if len(bad):
+        new = _centre_lp_alphas(fixed[bad], m[bad])
+        has = np.isfinite(new).all(axis=1)
+        sel = bad[has]
+        if len(sel):
+            n4s = np.concatenate(
+                [m[sel], np.einsum("ti,tid->td", new[has], m[sel])[:, None]], axis=1
+            )
+            p2, pn2, s2, r2, j2 = _solve_and_certify(fixed[sel], n4s)
+            ok = s2 == REGULAR
+            k = sel[ok]
+            p[k], pn[k], resid[k], jmin[k] = p2[ok], pn2[ok], r2[ok], j2[ok]
+            status[k] = REPAIRED_CENTRE
+            alpha[k] = new[has][ok]
+    return p, pn, status, resid, jmin, alpha
+
+
+def _repair_centre(st, cubics, patches, pn, status, resid, jmin) -> int:
+    """Tilt the centre normal of folded elements (notes: ln-regularity.md, step 2)."""
+    bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
+    if len(bad) == 0:
+        return 0
+    p2, pn2, s2, r2, j2, a2 = _solve_with_centre(st, cubics, bad)
+    ok = s2 == REPAIRED_CENTRE
     sel = bad[ok]
     patches[sel], pn[sel], resid[sel], jmin[sel] = p2[ok], pn2[ok], r2[ok], j2[ok]
     status[sel] = REPAIRED_CENTRE
-    st.alpha[bad[~ok]] = old[~ok]
-    repaired = int(ok.sum())
-    return repaired
+    st.alpha[sel] = a2[ok]
+    return int(ok.sum())
 
 
 def _repair_lengths(st, cubics, patches, pn, status, resid, jmin):
@@ -315,27 +352,27 @@ def _vertex_triangles(faces, n_vertices):
 
 
 def _try_vertex_lengths(st, v, V2T, cubics, patches, pn, status, resid, jmin) -> bool:
+    """Rescale the normal at vertex v (changes the cubics of its edges, so every element
+    around v is re-solved, with the centre repair, and re-certified); keep the first
+    factor that reduces the folded elements around v without folding a regular one."""
     tri_of, start = V2T
     tris = tri_of[start[v] : start[v + 1]]
-    # every element around v uses an edge at v; neighbours of those do not change
     edge_ids = np.unique(st.face_edges[tris])
-    before_bad = int((status[tris] >= FOLDED).sum())
+    was_bad = status[tris] >= FOLDED
+    before_bad = int(was_bad.sum())
     old = st.scale[v]
     for f in _LENGTH_FACTORS:
         st.scale[v] = old * f
         cub, _ = st.cubics(edge_ids)
         trial = cubics.copy()
         trial[edge_ids] = cub
-        fixed = _element_fixed(trial, st.face_edges[tris], st.forward[tris])
-        p2, pn2, s2, r2, j2 = _solve_and_certify(fixed, st.normals4(tris))
-        after_bad = int((s2 >= FOLDED).sum())
-        if after_bad < before_bad and not (s2[status[tris] < FOLDED] >= FOLDED).any():
+        p2, pn2, s2, r2, j2, a2 = _solve_with_centre(st, trial, tris)
+        bad2 = s2 >= FOLDED
+        if int(bad2.sum()) < before_bad and not (bad2 & ~was_bad).any():
             cubics[edge_ids] = cub
             patches[tris], pn[tris], resid[tris], jmin[tris] = p2, pn2, r2, j2
-            was_bad = status[tris] >= FOLDED
-            status[tris] = np.where(
-                s2 == REGULAR, np.where(was_bad, REPAIRED_LENGTHS, status[tris]), s2
-            )
-            return after_bad == 0
+            st.alpha[tris] = a2
+            status[tris] = np.where(bad2, s2, np.where(was_bad, REPAIRED_LENGTHS, s2))
+            return not bad2.any()
     st.scale[v] = old
     return False
