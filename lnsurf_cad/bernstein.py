@@ -81,6 +81,38 @@ def product_tensor(n1: int, n2: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=None)
+def product_plan(nf: int, ng: int):
+    """For each coefficient b of g: target indices and factors of f_a g_b in f·g."""
+    P = product_tensor(nf, ng)  # (N, Nf, Ng), one nonzero per (a, b)
+    tgt = np.argmax(P != 0, axis=0)  # (Nf, Ng)
+    fac = P.max(axis=0)
+    return [(tgt[:, b].copy(), fac[:, b].copy()) for b in range(P.shape[2])], P.shape[0]
+
+
+def tri_product(f: np.ndarray, nf: int, g: np.ndarray, ng: int) -> np.ndarray:
+    """Exact Bernstein product of triangular polynomials, coefficient-major layout.
+
+    Args:
+        f: (Nf, p, ...) coefficients of degree nf; g: (Ng, p, ...) of degree ng
+            (trailing axes broadcast, e.g. a scalar times a vector-valued polynomial).
+
+    Returns:
+        (N, p, ...) coefficients of f·g: c_{α+β} = Σ C(α) C(β) / C(α+β) f_α g_β, done
+        as one scaled, shifted copy of the larger factor per coefficient of the smaller
+        one (the product tensor is sparse; measured 2-3× faster than a dense GEMM).
+    """
+    if len(f) < len(g):
+        f, nf, g, ng = g, ng, f, nf
+    plan, n_out = product_plan(nf, ng)
+    shape = np.broadcast_shapes(f.shape[1:], g.shape[1:])
+    out = np.zeros((n_out,) + shape)
+    extra = (1,) * len(shape)
+    for b, (tgt, fac) in enumerate(plan):
+        out[tgt] += f * (fac.reshape((-1,) + extra) * g[b])
+    return out
+
+
+@lru_cache(maxsize=None)
 def elevation_matrix(n: int) -> np.ndarray:
     """E (N_{n+1}, N_n): degree elevation of a triangular patch from n to n+1."""
     P = product_tensor(n, 1)
@@ -165,16 +197,28 @@ def elevate_curve(poles: np.ndarray) -> np.ndarray:
 def tri_to_tensor_matrix(n: int) -> np.ndarray:
     """T (n+1, n+1, N): tensor-product Bézier poles of bidegree (n, n) over [0,1]^2.
 
-    The triangular patch with (r, s, t) = (1-u-v, u, v) is a polynomial of total degree
-    n in (u, v), hence exactly a tensor-product polynomial of bidegree (n, n); the map is
-    solved once on a tensor grid (exact up to round-off).
+    With (r, s, t) = (1-u-v, u, v) the triangular patch is a polynomial of total degree n
+    in (u, v), hence exactly a tensor-product polynomial of bidegree (n, n).  Exact
+    rational entries: B^n_ijk = n!/(i!j!k!) (1-u-v)^i u^j v^k, and the tensor coefficient
+    of B^n_a(u) B^n_b(v) is the blossom of that monomial at (u-args: a ones, v-args: b
+    ones), computed by expanding (1-u-v)^i in the tensor Bernstein basis:
+    u^j v^k (1-u-v)^i = Σ_{p+q<=i} i!/(p!q!(i-p-q)!) (-1)^{p+q} u^(j+p) v^(k+q), and
+    u^m = Σ_a C(a, m)/C(n, m) B^n_a(u).
     """
-    g = np.linspace(0.0, 1.0, n + 1)
-    U, V = np.meshgrid(g, g, indexing="ij")
-    rst = np.stack([1 - U - V, U, V], axis=-1).reshape(-1, 3)
-    Btri = tri_basis(n, rst)  # (M, N)
-    Bu, Bv = bernstein_1d(n, U.ravel()), bernstein_1d(n, V.ravel())
-    Bten = (Bu[:, :, None] * Bv[:, None, :]).reshape(len(rst), -1)  # (M, (n+1)^2)
-    T = np.linalg.solve(Bten, Btri).reshape(n + 1, n + 1, -1)
+    from math import comb, factorial
+
+    ijk = tri_indices(n)
+    mult = multinomials(n)
+    T = np.zeros((n + 1, n + 1, len(ijk)))
+    a = np.arange(n + 1)
+    for col, (i, j, k) in enumerate(ijk):
+        for p in range(i + 1):
+            for q in range(i - p + 1):
+                c = factorial(i) / (factorial(p) * factorial(q) * factorial(i - p - q))
+                c *= (-1) ** (p + q) * mult[col]
+                mu, mv = j + p, k + q  # monomial u^mu v^mv
+                cu = np.array([comb(int(x), mu) for x in a]) / comb(n, mu)
+                cv = np.array([comb(int(x), mv) for x in a]) / comb(n, mv)
+                T[:, :, col] += c * np.outer(cu, cv)
     T.setflags(write=False)
     return T

@@ -24,45 +24,14 @@ from math import comb
 
 import numpy as np
 
-from ..bernstein import multinomials, product_tensor, tri_eval, tri_indices
+from ..bernstein import multinomials, tri_eval, tri_indices
+from ..bernstein import tri_product as _prod
 from ..errors import ConstructionError
 from .sphere import spherical_triangle_patches
 
 DEG = 10
 PARABOLIC_DET = 1e-9  # |det(a1, a2, a3)| of the unit vertex normals below this: no ellipsoid
 CHUNK = 1024
-
-
-@lru_cache(maxsize=None)
-def _product_plan(nf: int, ng: int):
-    """For each coefficient b of g: target indices and factors of f_a g_b in f·g."""
-    P = product_tensor(nf, ng)  # (N, Nf, Ng), one nonzero per (a, b)
-    tgt = np.argmax(P != 0, axis=0)  # (Nf, Ng)
-    fac = P.max(axis=0)
-    return [(tgt[:, b].copy(), fac[:, b].copy()) for b in range(P.shape[2])], P.shape[0]
-
-
-def _prod(f: np.ndarray, nf: int, g: np.ndarray, ng: int) -> np.ndarray:
-    """Exact Bernstein product of triangular polynomials, coefficient-major layout.
-
-    Args:
-        f: (Nf, p, ...) coefficients of degree nf; g: (Ng, p, ...) of degree ng
-            (trailing axes broadcast, e.g. a scalar times a vector-valued polynomial).
-
-    Returns:
-        (N, p, ...) coefficients of f·g: c_{α+β} = Σ C(α) C(β) / C(α+β) f_α g_β, done
-        as one scaled, shifted copy of the larger factor per coefficient of the smaller
-        one (the product tensor is sparse; measured 2-3× faster than a dense GEMM).
-    """
-    if len(f) < len(g):
-        f, nf, g, ng = g, ng, f, nf
-    plan, n_out = _product_plan(nf, ng)
-    shape = np.broadcast_shapes(f.shape[1:], g.shape[1:])
-    out = np.zeros((n_out,) + shape)
-    extra = (1,) * len(shape)
-    for b, (tgt, fac) in enumerate(plan):
-        out[tgt] += f * (fac.reshape((-1,) + extra) * g[b])
-    return out
 
 
 def compose_quartic(b: np.ndarray, rst: np.ndarray):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..bernstein import derivative_matrices, midpoint_split_matrices, product_tensor
+from ..bernstein import derivative_matrices, midpoint_split_matrices, tri_product
 
 DEG_J = 7
 REGULAR, FOLDED, UNDECIDED = 0, 1, 2
@@ -42,28 +42,21 @@ def jacobian_coefficients(patches: np.ndarray, patch_normals: np.ndarray) -> np.
 
 
 def _jacobian_block(b: np.ndarray, nrm: np.ndarray) -> np.ndarray:
-    M = len(b)
+    """J for a block of patches with exact sparse Bernstein products (coefficient-major)."""
     D1, D2, _ = derivative_matrices(4)
-    X1 = np.einsum("ab,mbd->mda", D1, b)  # (M, 3, 10): coordinate-major
-    X2 = np.einsum("ab,mbd->mda", D2, b)
-    P6 = product_tensor(3, 3).reshape(28, 100).T  # Bernstein product as one GEMM
-    P7 = product_tensor(6, 1).reshape(36, 84).T
+    X1 = np.einsum("ab,mbd->dam", D1, b)  # (3, 10, M): x_1 (2), coordinate-major
+    X2 = np.einsum("ab,mbd->dam", D2, b)
 
-    def prod(f, g):  # (M, 10) x (M, 10) -> (M, 28)
-        return (f[:, :, None] * g[:, None, :]).reshape(M, 100) @ P6
+    def prod(f, g):  # degree 3 x degree 3 -> 6
+        return tri_product(f, 3, g, 3)
 
-    C6 = np.stack(
-        [
-            prod(X1[:, 1], X2[:, 2]) - prod(X1[:, 2], X2[:, 1]),
-            prod(X1[:, 2], X2[:, 0]) - prod(X1[:, 0], X2[:, 2]),
-            prod(X1[:, 0], X2[:, 1]) - prod(X1[:, 1], X2[:, 0]),
-        ],
-        axis=1,
-    )  # (M, 3, 28)
-    J = np.zeros((M, 36))
-    for d in range(3):
-        J += (C6[:, d, :, None] * nrm[:, None, :, d]).reshape(M, 84) @ P7
-    return J
+    C6 = [
+        prod(X1[1], X2[2]) - prod(X1[2], X2[1]),
+        prod(X1[2], X2[0]) - prod(X1[0], X2[2]),
+        prod(X1[0], X2[1]) - prod(X1[1], X2[0]),
+    ]  # x_1 × x_2, degree 6, (28, M) each
+    J = sum(tri_product(C6[d], 6, np.ascontiguousarray(nrm[:, :, d].T), 1) for d in range(3))
+    return J.T  # (M, 36)
 
 
 def corner_positions() -> np.ndarray:
