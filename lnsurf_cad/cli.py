@@ -130,6 +130,16 @@ def _interpolate(args) -> int:
         t = time.perf_counter()
         shapes = [(b.name, build_shell(b)) for b in bodies]
         times["occt"] = time.perf_counter() - t
+        if offsets:
+            from .occ.measure import offset_backward_error
+
+            t = time.perf_counter()
+            size = surface.bbox_diagonal()
+            for k, (d, _off, _desc, _err, si) in enumerate(offsets):
+                back = (None if len(si) else
+                        offset_backward_error(shapes[0][1], shapes[k + 1][1], d, size))
+                offsets[k] = offsets[k] + (back,)
+            times["backward check"] = time.perf_counter() - t
         prog("STEP", 0.85)
         t = time.perf_counter()
         write_step(shapes, args.output, schema=args.schema)
@@ -168,10 +178,12 @@ def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times):
     print(f"  exactness   interpolation {ex.interpolation_error:.1e} x size, vertex normals "
           f"{ex.normal_angle:.1e} rad, G1 angle {ex.g1_angle:.1e} rad, LN {ex.ln_angle:.1e} rad",
           file=out)
-    for d, off, _desc, err, si in offsets:
+    for d, _off, _desc, err, si, *back in offsets:
         warn = f", WARNING: singular/self-intersecting at {len(si)} element(s)" if len(si) else ""
-        print(f"  offset {d:<+8g} forward error {err:.1e} x size (exact rational, degree 10)"
-              f"{warn}", file=out)
+        bk = back[0] if back else None
+        bks = f", backward (OCCT projection) {bk:.1e} x size" if bk is not None else ""
+        print(f"  offset {d:<+8g} forward error {err:.1e} x size{bks} (exact rational, "
+              f"degree 10){warn}", file=out)
     tt = ", ".join(f"{k} {v:.2f}s" for k, v in times.items())
     print(f"  time        {tt}", file=out)
 

@@ -117,3 +117,18 @@ def test_step_round_trip_forward_and_backward_distance(octant, tmp_path):
             dist = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(p).Vertex(), base_back)
             assert dist.IsDone()
             assert abs(dist.Value() - abs(d)) <= 1e-9 * size
+
+
+def test_backward_error_by_occt_projection(octant):
+    from lnsurf_cad.occ.measure import offset_backward_error
+
+    s = octant
+    size = s.bbox_diagonal()
+    base = build_shell(s.to_shell_description())
+    fam = offset_family(s)
+    for d in (0.03 * size, -0.02 * size):
+        off = build_shell(fam.at(d).to_shell_description())
+        assert offset_backward_error(base, off, d, size, samples=100) <= 1e-9
+    # a wrong distance is caught: the measurement can fail
+    off = build_shell(fam.at(0.03 * size).to_shell_description())
+    assert offset_backward_error(base, off, 0.031 * size, size, samples=20) > 1e-4
