@@ -40,9 +40,9 @@ def timed(f, *a, **k):
 
 def occt_approx_offsets(desc, d, n_faces, tol=1e-7):
     """OCCT's route on a sample of base faces: Geom_OffsetSurface -> ApproxSurface(tol)."""
+    from OCP.Geom import Geom_OffsetSurface
     from OCP.GeomAbs import GeomAbs_C2
     from OCP.GeomConvert import GeomConvert_ApproxSurface
-    from OCP.Geom import Geom_OffsetSurface
     from OCP.gp import gp_Pnt
 
     from lnsurf_cad.occ.shell import make_bspline_surface

@@ -11,13 +11,13 @@ B-spline faces by r = 1 - u - v, s = u, t = v.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from math import comb, factorial
 
 import numpy as np
 
 
-@lru_cache(maxsize=None)
+@cache
 def tri_indices(n: int) -> np.ndarray:
     """Multi-indices (i, j, k) of degree n, shape (N, 3), N = (n+1)(n+2)/2."""
     out = [(i, j, n - i - j) for i in range(n, -1, -1) for j in range(n - i, -1, -1)]
@@ -26,7 +26,7 @@ def tri_indices(n: int) -> np.ndarray:
     return a
 
 
-@lru_cache(maxsize=None)
+@cache
 def _index_map(n: int) -> dict:
     return {tuple(int(x) for x in ijk): m for m, ijk in enumerate(tri_indices(n))}
 
@@ -36,11 +36,13 @@ def idx(n: int, i: int, j: int, k: int) -> int:
     return _index_map(n)[(i, j, k)]
 
 
-@lru_cache(maxsize=None)
+@cache
 def multinomials(n: int) -> np.ndarray:
     """n!/(i! j! k!) for each multi-index of degree n."""
     ijk = tri_indices(n)
-    return np.array([factorial(n) / (factorial(i) * factorial(j) * factorial(k)) for i, j, k in ijk])
+    return np.array(
+        [factorial(n) / (factorial(i) * factorial(j) * factorial(k)) for i, j, k in ijk]
+    )
 
 
 def tri_basis(n: int, rst: np.ndarray) -> np.ndarray:
@@ -65,7 +67,7 @@ def tri_eval(coeffs: np.ndarray, rst: np.ndarray, n: int) -> np.ndarray:
     return np.einsum("mn,...nd->...md", B, coeffs)
 
 
-@lru_cache(maxsize=None)
+@cache
 def product_tensor(n1: int, n2: int) -> np.ndarray:
     """P[g, a, b] with prod_g = sum_ab P[g,a,b] f_a g_b for Bernstein product (degrees n1, n2)."""
     i1, i2, i3 = tri_indices(n1), tri_indices(n2), tri_indices(n1 + n2)
@@ -80,7 +82,7 @@ def product_tensor(n1: int, n2: int) -> np.ndarray:
     return P
 
 
-@lru_cache(maxsize=None)
+@cache
 def product_plan(nf: int, ng: int):
     """For each coefficient b of g: target indices and factors of f_a g_b in f·g."""
     P = product_tensor(nf, ng)  # (N, Nf, Ng), one nonzero per (a, b)
@@ -112,14 +114,14 @@ def tri_product(f: np.ndarray, nf: int, g: np.ndarray, ng: int) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def elevation_matrix(n: int) -> np.ndarray:
     """E (N_{n+1}, N_n): degree elevation of a triangular patch from n to n+1."""
     P = product_tensor(n, 1)
     return P.sum(axis=2)  # multiply by r + s + t = 1 (all degree-1 coefficients 1)
 
 
-@lru_cache(maxsize=None)
+@cache
 def derivative_matrices(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """D_l (N_{n-1}, N_n) with x_l = D_l @ b, the directional derivatives of (2)-(3).
 
@@ -142,7 +144,7 @@ def derivative_matrices(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return D[0], D[1], D[2]
 
 
-@lru_cache(maxsize=None)
+@cache
 def subtriangle_matrix(n: int, corners: tuple) -> np.ndarray:
     """S (N, N): Bézier coefficients of the restriction to a sub-triangle.
 
@@ -193,7 +195,7 @@ def elevate_curve(poles: np.ndarray) -> np.ndarray:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def tri_to_tensor_matrix(n: int) -> np.ndarray:
     """T (n+1, n+1, N): tensor-product Bézier poles of bidegree (n, n) over [0,1]^2.
 

@@ -173,7 +173,7 @@ def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times):
         print(f"  note        {note}", file=out)
     status = ", ".join(f"{STATUS_NAMES[k]} {c}" for k, c in enumerate(counts) if c)
     print(f"  elements    {surface.n_elements} macro elements: {status}", file=out)
-    for b, g in zip(bodies, gaps):
+    for b, g in zip(bodies, gaps, strict=True):
         print(f"  body        '{b.name}': {b.n_faces} faces, edge gap {g:.1e} x size", file=out)
     print(f"  exactness   interpolation {ex.interpolation_error:.1e} x size, vertex normals "
           f"{ex.normal_angle:.1e} rad, G1 angle {ex.g1_angle:.1e} rad, LN {ex.ln_angle:.1e} rad",

@@ -68,7 +68,7 @@ def icosphere(level=2, radius=1.0):
     for _ in range(level):
         cache = {}
 
-        def mid(a, b):
+        def mid(a, b, cache=cache):
             k = (min(a, b), max(a, b))
             if k not in cache:
                 m = V[a] + V[b]

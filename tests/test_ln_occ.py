@@ -16,8 +16,14 @@ from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX  # noqa: E402
 from OCP.TopExp import TopExp  # noqa: E402
 from OCP.TopTools import TopTools_IndexedMapOfShape  # noqa: E402
 
-from lnsurf_cad.occ import build_shell, make_solid, read_step, to_build123d, to_cadquery  # noqa: E402
-from lnsurf_cad.occ import write_step  # noqa: E402
+from lnsurf_cad.occ import (  # noqa: E402
+    build_shell,
+    make_solid,
+    read_step,
+    to_build123d,
+    to_cadquery,
+    write_step,  # noqa: E402
+)
 from lnsurf_cad.occ.shell import evaluate_faces  # noqa: E402
 
 

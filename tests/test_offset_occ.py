@@ -111,7 +111,7 @@ def test_step_round_trip_forward_and_backward_distance(octant, tmp_path):
         # backward: points sampled on the offset faces lie at |d| from the base shell
         pick = rng.choice(len(faces), size=25, replace=False)
         xy1 = rng.random((25, 2)) * 0.9 + 0.05
-        for f, (u, v) in zip(pick, xy1):
+        for f, (u, v) in zip(pick, xy1, strict=True):
             p = gp_Pnt()
             faces[f][1].D0(float(u), float(v), p)
             dist = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(p).Vertex(), base_back)

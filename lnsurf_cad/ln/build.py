@@ -255,7 +255,8 @@ def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:
     parts = []
     for t in bad[:6]:
         a, b, c = surface.faces[t]
-        parts.append(f"element {t} (vertices {a}, {b}, {c}): {STATUS_NAMES[int(surface.status[t])]}")
+        what = STATUS_NAMES[int(surface.status[t])]
+        parts.append(f"element {t} (vertices {a}, {b}, {c}): {what}")
     more = f" and {len(bad) - 6} more" if len(bad) > 6 else ""
     return (
         f"{len(bad)} of {surface.n_elements} LN elements are not regular: "

@@ -24,7 +24,7 @@ so the minimiser is unique.  The 6 other rows are checked on every element.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -75,7 +75,7 @@ def _normal_slot(l: int, which: int) -> int:
     return [(l + 1) % 3, (l + 2) % 3, 3][which - 1]
 
 
-@lru_cache(maxsize=None)
+@cache
 def tables() -> _Tables:
     """Static coefficient tensors of the LN conditions (9) and the fairness (33)."""
     n = N_DEG
@@ -86,7 +86,7 @@ def tables() -> _Tables:
                 cu = np.zeros((N_UNK, 4))
                 cf = np.zeros((N_FIX, 4))
 
-                def add(a, b, c, coef, slot):
+                def add(a, b, c, coef, slot, l=l, cu=cu, cf=cf):
                     kind, s = point_slot(l, a, b, c)
                     (cu if kind == "u" else cf)[s, slot] += coef
 

@@ -19,7 +19,7 @@ measured on construction.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from math import comb
 
 import numpy as np
@@ -62,7 +62,7 @@ def compose_quartic(b: np.ndarray, rst: np.ndarray):
     return X, S4
 
 
-@lru_cache(maxsize=None)
+@cache
 def duffy_matrix(n: int) -> np.ndarray:
     """T (n+1, n+1, N): exact tensor Bernstein coefficients of a triangular patch under
     (u, v, w) = ((1-y)(1-x), (1-y)x, y), which collapses the square side y = 1 to the

@@ -49,7 +49,7 @@ def offset_backward_error(base_shape, offset_shape, distance: float, size: float
     xy = rng.random((samples, 2)) * 0.9 + 0.05
     worst = 0.0
     p = gp_Pnt()
-    for f, (x, y) in zip(picks.tolist(), xy.tolist()):
+    for f, (x, y) in zip(picks.tolist(), xy.tolist(), strict=True):
         off[f].D0(x, y, p)
         proj = GeomAPI_ProjectPointOnSurf(p, base[f // 2])
         if proj.NbPoints() == 0:

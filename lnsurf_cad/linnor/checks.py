@@ -1,0 +1,264 @@
+"""Measured figures of a LINNOR surface (in the style of :func:`lnsurf_cad.checks.measure_ln`).
+
+Everything is measured on the surface's own Bézier nets, independently of how they were
+built: positions and normals at the data points, the normal angle across every shared
+edge (sampled), the angle between the patch normal along every boundary and the
+prescribed linear normal n ~ (N_a, ω N_b) (the LINNOR property), and the orientation of
+the patch normals inside (a fold or cusp shows as a non-positive cosine).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..bernstein import bernstein_1d
+from .surface import (
+    QUAD_CORNER_UV,
+    TRI_CORNER_RST,
+    quad_derivatives,
+    quad_points_normals,
+    side_parameters,
+    tri_derivatives,
+    tri_points_normals,
+)
+
+
+@dataclass(frozen=True)
+class LinnorExactness:
+    """Measured maxima (lengths relative to the model size, angles in radians)."""
+
+    interpolation_error: float  # max |x(vertex) - P| / size over all patch corners
+    normal_angle: float  # max angle between patch normal and given normal at the vertices
+    g1_angle: float  # max normal angle across shared edges (sampled)
+    position_gap: float  # max |x_left - x_right| / size along shared edges
+    boundary_normal_angle: float  # max angle between patch normal and linear blend n
+    min_orientation: float  # min cos(patch normal, blend of corner normals), > 0: no fold
+    samples_per_edge: int
+
+
+def _angle(a, b):
+    """Angle between unit vectors, accurate for tiny angles."""
+    return 2 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+
+
+def _unit(x):
+    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    return x / np.where(n > 0, n, 1.0)
+
+
+def side_points_normals(surface, elem: np.ndarray, side: np.ndarray, t: np.ndarray):
+    """Points and unit normals on facets ``elem`` (element ids) along side ``side`` at side
+    parameters t (n, M) (from the side's start corner).  Returns (n, M, 3) twice."""
+    Q = surface.n_quads
+    n, M = t.shape
+    x = np.empty((n, M, 3))
+    nn = np.empty((n, M, 3))
+    q = elem < Q
+    if q.any():
+        uv = side_parameters(side[q], t[q], quad=True)
+        x[q], nn[q] = quad_points_normals(surface.quad_patches[elem[q]], uv)
+    tr = ~q
+    if tr.any():
+        rst = side_parameters(side[tr], t[tr], quad=False)
+        x[tr], nn[tr] = tri_points_normals(surface.tri_patches[elem[tr] - Q], rst)
+    return x, nn
+
+
+def _side_forward(surface, elem, side):
+    Q = surface.n_quads
+    out = np.empty(len(elem), dtype=bool)
+    q = elem < Q
+    out[q] = surface.quad_forward[elem[q], side[q]]
+    out[~q] = surface.tri_forward[elem[~q] - Q, side[~q]]
+    return out
+
+
+def edge_g1(surface, edge_ids=None, samples_per_edge: int = 9, chunk: int = 50000):
+    """Per shared edge: max normal angle (rad) and max position gap (absolute) between
+    its two facets at ``samples_per_edge`` interior points.
+
+    Returns (edge ids (n,), angle (n,), gap (n,)) for the edges with two facets among
+    ``edge_ids`` (all edges by default).
+    """
+    ef, es = surface.edge_faces, surface.edge_sides
+    e = np.arange(len(ef)) if edge_ids is None else np.asarray(edge_ids, dtype=np.int64)
+    e = e[ef[e, 1] >= 0]
+    tau = (np.arange(samples_per_edge) + 0.5) / samples_per_edge
+    ang = np.zeros(len(e))
+    gap = np.zeros(len(e))
+    for s in range(0, len(e), chunk):
+        ee = e[s:s + chunk]
+        sides = []
+        for c in range(2):
+            el, sd = ef[ee, c], es[ee, c]
+            fwd = _side_forward(surface, el, sd)
+            t = np.where(fwd[:, None], tau[None, :], 1.0 - tau[None, :])
+            sides.append(side_points_normals(surface, el, sd, t))
+        ang[s:s + chunk] = _angle(sides[0][1], sides[1][1]).max(axis=1)
+        gap[s:s + chunk] = np.linalg.norm(sides[0][0] - sides[1][0], axis=-1).max(axis=1)
+    return e, ang, gap
+
+
+def _boundary_normal_angle(surface, samples: int) -> float:
+    """Max angle between the patch normal along each facet side and the prescribed linear
+    normal (1 - τ) N_a + τ ω N_b of its edge (a, b)."""
+    tau = np.linspace(0.0, 1.0, samples)
+    worst = 0.0
+    Q = surface.n_quads
+    for quad, E, F in ((True, surface.quad_edges, surface.quad_forward),
+                       (False, surface.tri_edges, surface.tri_forward)):
+        nf, m = E.shape
+        if nf == 0:
+            continue
+        elem = np.repeat(np.arange(nf), m) + (0 if quad else Q)
+        side = np.tile(np.arange(m), nf)
+        e = E.ravel()
+        fwd = F.ravel()
+        t = np.where(fwd[:, None], tau[None, :], 1.0 - tau[None, :])
+        _, n = side_points_normals(surface, elem, side, t)
+        a, b = surface.edges[e, 0], surface.edges[e, 1]
+        w = surface.edge_weights[e]
+        blend = ((1 - tau)[None, :, None] * surface.normals[a][:, None, :]
+                 + (tau[None, :] * w[:, None])[..., None] * surface.normals[b][:, None, :])
+        worst = max(worst, float(_angle(n, _unit(blend)).max()))
+    return worst
+
+
+def _orientation(surface, n_side: int = 5) -> float:
+    """Min cosine between the patch normal and the blend of its corner normals at a
+    grid of points inside and on every patch."""
+    g = np.linspace(0.0, 1.0, n_side)
+    worst = 1.0
+    if surface.n_quads:
+        U, W = np.meshgrid(g, g, indexing="ij")
+        uv = np.stack([U.ravel(), W.ravel()], -1)
+        _, xu, xv = quad_derivatives(surface.quad_patches,
+                                     np.broadcast_to(uv, (surface.n_quads,) + uv.shape))
+        n = _unit(np.cross(xu, xv))
+        bl = np.stack([(1 - uv[:, 0]) * (1 - uv[:, 1]), uv[:, 0] * (1 - uv[:, 1]),
+                       uv[:, 0] * uv[:, 1], (1 - uv[:, 0]) * uv[:, 1]], -1)
+        ref = _unit(np.einsum("mc,qcd->qmd", bl, surface.normals[surface.quads]))
+        worst = min(worst, float(np.einsum("qmd,qmd->qm", n, ref).min()))
+    if surface.n_triangles:
+        pts = [(i, j, n_side - 1 - i - j) for i in range(n_side) for j in range(n_side - i)]
+        rst = np.array(pts, float) / (n_side - 1)
+        _, xu, xv = tri_derivatives(surface.tri_patches,
+                                    np.broadcast_to(rst, (surface.n_triangles,) + rst.shape))
+        n = _unit(np.cross(xu, xv))
+        ref = _unit(np.einsum("mc,tcd->tmd", rst, surface.normals[surface.triangles]))
+        worst = min(worst, float(np.einsum("tmd,tmd->tm", n, ref).min()))
+    return worst
+
+
+def measure_linnor(surface, samples_per_edge: int = 9) -> LinnorExactness:
+    """Measure interpolation, normals, G¹ across every shared edge, the linear boundary
+    normal and the orientation of a :class:`~lnsurf_cad.linnor.LinnorSurface`."""
+    size = max(surface.bbox_diagonal(), 1e-300)
+    interp, nang = 0.0, 0.0
+    if surface.n_quads:
+        uv = np.broadcast_to(QUAD_CORNER_UV, (surface.n_quads, 4, 2))
+        x, n = quad_points_normals(surface.quad_patches, uv)
+        interp = max(interp, float(np.linalg.norm(x - surface.vertices[surface.quads],
+                                                  axis=-1).max()))
+        nang = max(nang, float(_angle(n, surface.normals[surface.quads]).max()))
+    if surface.n_triangles:
+        rst = np.broadcast_to(TRI_CORNER_RST, (surface.n_triangles, 3, 3))
+        x, n = tri_points_normals(surface.tri_patches, rst)
+        interp = max(interp, float(np.linalg.norm(x - surface.vertices[surface.triangles],
+                                                  axis=-1).max()))
+        nang = max(nang, float(_angle(n, surface.normals[surface.triangles]).max()))
+    _, ang, gap = edge_g1(surface, samples_per_edge=samples_per_edge)
+    g1 = float(ang.max()) if len(ang) else 0.0
+    gp = float(gap.max()) / size if len(gap) else 0.0
+    bn = _boundary_normal_angle(surface, samples_per_edge)
+    return LinnorExactness(
+        interpolation_error=interp / size,
+        normal_angle=nang,
+        g1_angle=g1,
+        position_gap=gp,
+        boundary_normal_angle=bn,
+        min_orientation=_orientation(surface),
+        samples_per_edge=samples_per_edge,
+    )
+
+
+# ---------------------------------------------------------------------- volume
+
+
+def enclosed_volume(surface) -> float:
+    """Exact volume enclosed by a closed LINNOR surface (divergence theorem):
+    V = 1/3 Σ ∫∫ x · (x_u × x_v) du dv, by Gauss–Legendre rules that integrate the
+    polynomial integrands exactly (bidegree (8, 8) for bicubics; total degree 7 for
+    cubic triangles, through the collapsed square u = s, v = (1 - s) w)."""
+    g, w = np.polynomial.legendre.leggauss(6)
+    g = 0.5 * (g + 1.0)
+    w = 0.5 * w
+    total = 0.0
+    if surface.n_quads:
+        U, W = np.meshgrid(g, g, indexing="ij")
+        uv = np.stack([U.ravel(), W.ravel()], -1)
+        wt = np.outer(w, w).ravel()
+        x, xu, xv = quad_derivatives(surface.quad_patches,
+                                     np.broadcast_to(uv, (surface.n_quads,) + uv.shape))
+        total += float(np.einsum("m,qm->", wt, np.einsum("qmd,qmd->qm", x, np.cross(xu, xv))))
+    if surface.n_triangles:
+        S, W = np.meshgrid(g, g, indexing="ij")
+        u = S.ravel()
+        v = (1 - S.ravel()) * W.ravel()
+        wt = (np.outer(w, w) * (1 - S)).ravel()
+        rst = np.stack([1 - u - v, u, v], -1)
+        x, xu, xv = tri_derivatives(surface.tri_patches,
+                                    np.broadcast_to(rst, (surface.n_triangles,) + rst.shape))
+        total += float(np.einsum("m,tm->", wt, np.einsum("tmd,tmd->tm", x, np.cross(xu, xv))))
+    return total / 3.0
+
+
+# ---------------------------------------------------------------------- descriptions
+
+
+def _span_eval(poles, layout, uv):
+    """Evaluate polynomial B-spline faces whose interior knots all have multiplicity
+    equal to the degree (piecewise Bézier): poles (F, nu, nv, 3), uv (F, M, 2) ->
+    (F, M, 3)."""
+    pu, pv = layout.degree_u, layout.degree_v
+    ku, kv = np.asarray(layout.knots_u, float), np.asarray(layout.knots_v, float)
+    iu = np.clip(np.searchsorted(ku, uv[..., 0], side="right") - 1, 0, len(ku) - 2)
+    iv = np.clip(np.searchsorted(kv, uv[..., 1], side="right") - 1, 0, len(kv) - 2)
+    lu = (uv[..., 0] - ku[iu]) / (ku[iu + 1] - ku[iu])
+    lv = (uv[..., 1] - kv[iv]) / (kv[iv + 1] - kv[iv])
+    Bu = bernstein_1d(pu, lu)  # (F, M, pu+1)
+    Bv = bernstein_1d(pv, lv)
+    a = pu * iu[..., None] + np.arange(pu + 1)  # (F, M, pu+1)
+    b = pv * iv[..., None] + np.arange(pv + 1)
+    f = np.arange(len(poles))[:, None, None, None]
+    net = poles[f, a[..., :, None], b[..., None, :]]  # (F, M, pu+1, pv+1, 3)
+    return np.einsum("fma,fmb,fmabd->fmd", Bu, Bv, net)
+
+
+def description_edge_gap(desc, samples: int = 7) -> float:
+    """Max distance, relative to the model size, between each face's boundary (surface at
+    its pcurve) and the shared 3D edge curve, for polynomial descriptions whose faces
+    are piecewise Bézier (interior knot multiplicity = degree), like LINNOR's merged
+    grids.  (:func:`lnsurf_cad.checks.shell_edge_gap` handles single spans only.)"""
+    t = (np.arange(samples) + 0.5) / samples
+    size = max(desc.bbox_diagonal(), 1e-300)
+    k = desc.edge_degree
+    Bc = bernstein_1d(k, t)
+    worst = 0.0
+    for blk in desc.blocks:
+        lay = blk.layout
+        mu, mv = np.asarray(lay.mults_u), np.asarray(lay.mults_v)
+        if np.any(mu[1:-1] != lay.degree_u) or np.any(mv[1:-1] != lay.degree_v):
+            raise ValueError("description_edge_gap: interior knots must have multiplicity "
+                             "equal to the degree")
+        F, L = blk.loop_edges.shape
+        a, b = blk.pcurve_uv[:, :, 0], blk.pcurve_uv[:, :, 1]
+        uv = a[:, :, None, :] + (b - a)[:, :, None, :] * t[None, None, :, None]
+        if F == 0:
+            continue
+        xc = np.einsum("mi,flid->flmd", Bc, desc.edge_poles[blk.loop_edges])
+        xs = _span_eval(blk.poles, lay, uv.reshape(F, L * samples, 2)).reshape(F, L, samples, 3)
+        worst = max(worst, float(np.linalg.norm(xs - xc, axis=-1).max()))
+    return worst / size
