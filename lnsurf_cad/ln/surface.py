@@ -93,6 +93,10 @@ class LNSurface:
             N = N / np.linalg.norm(N, axis=-1, keepdims=True)
         return N
 
+    def normal(self, rst: np.ndarray) -> np.ndarray:
+        """Exact unit normal of every sub-patch (its linear field, normalised) -> (T, 3, M, 3)."""
+        return self.normal_field(rst, unit=True)
+
     def tangents(self, rst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Directional derivatives x_1, x_2 of (2) -> two (T, 3, M, 3) arrays."""
         D1, D2, _ = derivative_matrices(4)
