@@ -52,4 +52,5 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
         raise InputError(f"unknown method {method!r} (available: ln)")
     from .ln.build import interpolate_ln
 
+    mesh = validate_mesh(mesh)  # idempotent; meshes built from arrays get checked here
     return interpolate_ln(mesh, repair=repair, allow_folds=allow_folds, progress=progress)
