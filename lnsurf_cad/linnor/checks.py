@@ -38,31 +38,43 @@ class LinnorExactness:
     samples_per_edge: int
 
 
+def _norm(x):
+    return np.sqrt(np.einsum("...d,...d->...", x, x))
+
+
 def _angle(a, b):
     """Angle between unit vectors, accurate for tiny angles."""
-    return 2 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+    return 2 * np.arctan2(_norm(a - b), _norm(a + b))
 
 
 def _unit(x):
-    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    n = _norm(x)[..., None]
     return x / np.where(n > 0, n, 1.0)
 
 
-def side_points_normals(surface, elem: np.ndarray, side: np.ndarray, t: np.ndarray):
-    """Points and unit normals on facets ``elem`` (element ids) along side ``side`` at side
-    parameters t (n, M) (from the side's start corner).  Returns (n, M, 3) twice."""
+def side_points_normals(surface, elem: np.ndarray, side: np.ndarray, reverse: np.ndarray,
+                        tau: np.ndarray):
+    """Points and unit normals on facets ``elem`` (element ids) along their side ``side``
+    at the side parameters tau (M,) measured from the side's start corner, or from its
+    end where ``reverse``.  Returns (n, M, 3) twice.  Patches are grouped by (kind,
+    side, direction) so that each group shares one basis matrix."""
     Q = surface.n_quads
-    n, M = t.shape
+    n, M = len(elem), len(tau)
     x = np.empty((n, M, 3))
     nn = np.empty((n, M, 3))
-    q = elem < Q
-    if q.any():
-        uv = side_parameters(side[q], t[q], quad=True)
-        x[q], nn[q] = quad_points_normals(surface.quad_patches[elem[q]], uv)
-    tr = ~q
-    if tr.any():
-        rst = side_parameters(side[tr], t[tr], quad=False)
-        x[tr], nn[tr] = tri_points_normals(surface.tri_patches[elem[tr] - Q], rst)
+    isq = elem < Q
+    for quad, m in ((True, 4), (False, 3)):
+        for sd in range(m):
+            for rev in (False, True):
+                sel = np.flatnonzero((isq == quad) & (side == sd) & (reverse == rev))
+                if not len(sel):
+                    continue
+                t = (1.0 - tau) if rev else tau
+                par = side_parameters(np.array([sd]), t[None, :], quad=quad)[0]
+                if quad:
+                    x[sel], nn[sel] = quad_points_normals(surface.quad_patches[elem[sel]], par)
+                else:
+                    x[sel], nn[sel] = tri_points_normals(surface.tri_patches[elem[sel] - Q], par)
     return x, nn
 
 
@@ -75,7 +87,7 @@ def _side_forward(surface, elem, side):
     return out
 
 
-def edge_g1(surface, edge_ids=None, samples_per_edge: int = 9, chunk: int = 50000):
+def edge_g1(surface, edge_ids=None, samples_per_edge: int = 9, chunk: int = 20000):
     """Per shared edge: max normal angle (rad) and max position gap (absolute) between
     its two facets at ``samples_per_edge`` interior points.
 
@@ -94,14 +106,13 @@ def edge_g1(surface, edge_ids=None, samples_per_edge: int = 9, chunk: int = 5000
         for c in range(2):
             el, sd = ef[ee, c], es[ee, c]
             fwd = _side_forward(surface, el, sd)
-            t = np.where(fwd[:, None], tau[None, :], 1.0 - tau[None, :])
-            sides.append(side_points_normals(surface, el, sd, t))
+            sides.append(side_points_normals(surface, el, sd, ~fwd, tau))
         ang[s:s + chunk] = _angle(sides[0][1], sides[1][1]).max(axis=1)
-        gap[s:s + chunk] = np.linalg.norm(sides[0][0] - sides[1][0], axis=-1).max(axis=1)
+        gap[s:s + chunk] = _norm(sides[0][0] - sides[1][0]).max(axis=1)
     return e, ang, gap
 
 
-def _boundary_normal_angle(surface, samples: int) -> float:
+def _boundary_normal_angle(surface, samples: int, chunk: int = 20000) -> float:
     """Max angle between the patch normal along each facet side and the prescribed linear
     normal (1 - τ) N_a + τ ω N_b of its edge (a, b)."""
     tau = np.linspace(0.0, 1.0, samples)
@@ -110,46 +121,55 @@ def _boundary_normal_angle(surface, samples: int) -> float:
     for quad, E, F in ((True, surface.quad_edges, surface.quad_forward),
                        (False, surface.tri_edges, surface.tri_forward)):
         nf, m = E.shape
-        if nf == 0:
-            continue
-        elem = np.repeat(np.arange(nf), m) + (0 if quad else Q)
-        side = np.tile(np.arange(m), nf)
-        e = E.ravel()
-        fwd = F.ravel()
-        t = np.where(fwd[:, None], tau[None, :], 1.0 - tau[None, :])
-        _, n = side_points_normals(surface, elem, side, t)
-        a, b = surface.edges[e, 0], surface.edges[e, 1]
-        w = surface.edge_weights[e]
-        blend = ((1 - tau)[None, :, None] * surface.normals[a][:, None, :]
-                 + (tau[None, :] * w[:, None])[..., None] * surface.normals[b][:, None, :])
-        worst = max(worst, float(_angle(n, _unit(blend)).max()))
+        for s in range(0, nf, chunk):
+            ids = np.arange(s, min(nf, s + chunk))
+            elem = np.repeat(ids, m) + (0 if quad else Q)
+            side = np.tile(np.arange(m), len(ids))
+            e = E[ids].ravel()
+            fwd = F[ids].ravel()
+            _, n = side_points_normals(surface, elem, side, ~fwd, tau)
+            a, b = surface.edges[e, 0], surface.edges[e, 1]
+            w = surface.edge_weights[e]
+            blend = ((1 - tau)[None, :, None] * surface.normals[a][:, None, :]
+                     + (tau[None, :] * w[:, None])[..., None] * surface.normals[b][:, None, :])
+            worst = max(worst, float(_angle(n, _unit(blend)).max()))
     return worst
 
 
-def _orientation(surface, n_side: int = 5) -> float:
-    """Min cosine between the patch normal and the blend of its corner normals at a
-    grid of points inside and on every patch."""
+def facet_orientation(surface, n_side: int = 5, chunk: int = 20000):
+    """Per facet: min cosine between the patch normal and the blend (bilinear / barycentric)
+    of its corner normals on an n_side × n_side grid of points including the boundary and
+    the corners.  A value <= 0 (or NaN: vanishing normal) means a fold or cusp.
+
+    Returns (quads (Q,), triangles (T,))."""
     g = np.linspace(0.0, 1.0, n_side)
-    worst = 1.0
-    if surface.n_quads:
-        U, W = np.meshgrid(g, g, indexing="ij")
-        uv = np.stack([U.ravel(), W.ravel()], -1)
-        _, xu, xv = quad_derivatives(surface.quad_patches,
-                                     np.broadcast_to(uv, (surface.n_quads,) + uv.shape))
+    qo = np.ones(surface.n_quads)
+    to = np.ones(surface.n_triangles)
+    U, W = np.meshgrid(g, g, indexing="ij")
+    uv = np.stack([U.ravel(), W.ravel()], -1)
+    bl = np.stack([(1 - uv[:, 0]) * (1 - uv[:, 1]), uv[:, 0] * (1 - uv[:, 1]),
+                   uv[:, 0] * uv[:, 1], (1 - uv[:, 0]) * uv[:, 1]], -1)
+    for s in range(0, surface.n_quads, chunk):
+        nets = surface.quad_patches[s:s + chunk]
+        _, xu, xv = quad_derivatives(nets, uv)
         n = _unit(np.cross(xu, xv))
-        bl = np.stack([(1 - uv[:, 0]) * (1 - uv[:, 1]), uv[:, 0] * (1 - uv[:, 1]),
-                       uv[:, 0] * uv[:, 1], (1 - uv[:, 0]) * uv[:, 1]], -1)
-        ref = _unit(np.einsum("mc,qcd->qmd", bl, surface.normals[surface.quads]))
-        worst = min(worst, float(np.einsum("qmd,qmd->qm", n, ref).min()))
-    if surface.n_triangles:
-        pts = [(i, j, n_side - 1 - i - j) for i in range(n_side) for j in range(n_side - i)]
-        rst = np.array(pts, float) / (n_side - 1)
-        _, xu, xv = tri_derivatives(surface.tri_patches,
-                                    np.broadcast_to(rst, (surface.n_triangles,) + rst.shape))
+        ref = _unit(np.einsum("mc,qcd->qmd", bl, surface.normals[surface.quads[s:s + chunk]]))
+        qo[s:s + chunk] = np.einsum("qmd,qmd->qm", n, ref).min(axis=1)
+    pts = [(i, j, n_side - 1 - i - j) for i in range(n_side) for j in range(n_side - i)]
+    rst = np.array(pts, float) / (n_side - 1)
+    for s in range(0, surface.n_triangles, chunk):
+        nets = surface.tri_patches[s:s + chunk]
+        _, xu, xv = tri_derivatives(nets, rst)
         n = _unit(np.cross(xu, xv))
-        ref = _unit(np.einsum("mc,tcd->tmd", rst, surface.normals[surface.triangles]))
-        worst = min(worst, float(np.einsum("tmd,tmd->tm", n, ref).min()))
-    return worst
+        ref = _unit(np.einsum("mc,tcd->tmd", rst,
+                              surface.normals[surface.triangles[s:s + chunk]]))
+        to[s:s + chunk] = np.einsum("tmd,tmd->tm", n, ref).min(axis=1)
+    return qo, to
+
+
+def _min_orientation(*arrays) -> float:
+    vals = np.concatenate([np.ravel(a) for a in arrays] + [[1.0]])
+    return -1.0 if np.isnan(vals).any() else float(vals.min())
 
 
 def measure_linnor(surface, samples_per_edge: int = 9) -> LinnorExactness:
@@ -158,14 +178,12 @@ def measure_linnor(surface, samples_per_edge: int = 9) -> LinnorExactness:
     size = max(surface.bbox_diagonal(), 1e-300)
     interp, nang = 0.0, 0.0
     if surface.n_quads:
-        uv = np.broadcast_to(QUAD_CORNER_UV, (surface.n_quads, 4, 2))
-        x, n = quad_points_normals(surface.quad_patches, uv)
+        x, n = quad_points_normals(surface.quad_patches, QUAD_CORNER_UV)
         interp = max(interp, float(np.linalg.norm(x - surface.vertices[surface.quads],
                                                   axis=-1).max()))
         nang = max(nang, float(_angle(n, surface.normals[surface.quads]).max()))
     if surface.n_triangles:
-        rst = np.broadcast_to(TRI_CORNER_RST, (surface.n_triangles, 3, 3))
-        x, n = tri_points_normals(surface.tri_patches, rst)
+        x, n = tri_points_normals(surface.tri_patches, TRI_CORNER_RST)
         interp = max(interp, float(np.linalg.norm(x - surface.vertices[surface.triangles],
                                                   axis=-1).max()))
         nang = max(nang, float(_angle(n, surface.normals[surface.triangles]).max()))
@@ -179,7 +197,7 @@ def measure_linnor(surface, samples_per_edge: int = 9) -> LinnorExactness:
         g1_angle=g1,
         position_gap=gp,
         boundary_normal_angle=bn,
-        min_orientation=_orientation(surface),
+        min_orientation=_min_orientation(*facet_orientation(surface)),
         samples_per_edge=samples_per_edge,
     )
 
@@ -200,8 +218,7 @@ def enclosed_volume(surface) -> float:
         U, W = np.meshgrid(g, g, indexing="ij")
         uv = np.stack([U.ravel(), W.ravel()], -1)
         wt = np.outer(w, w).ravel()
-        x, xu, xv = quad_derivatives(surface.quad_patches,
-                                     np.broadcast_to(uv, (surface.n_quads,) + uv.shape))
+        x, xu, xv = quad_derivatives(surface.quad_patches, uv)
         total += float(np.einsum("m,qm->", wt, np.einsum("qmd,qmd->qm", x, np.cross(xu, xv))))
     if surface.n_triangles:
         S, W = np.meshgrid(g, g, indexing="ij")
@@ -209,8 +226,7 @@ def enclosed_volume(surface) -> float:
         v = (1 - S.ravel()) * W.ravel()
         wt = (np.outer(w, w) * (1 - S)).ravel()
         rst = np.stack([1 - u - v, u, v], -1)
-        x, xu, xv = tri_derivatives(surface.tri_patches,
-                                    np.broadcast_to(rst, (surface.n_triangles,) + rst.shape))
+        x, xu, xv = tri_derivatives(surface.tri_patches, rst)
         total += float(np.einsum("m,tm->", wt, np.einsum("tmd,tmd->tm", x, np.cross(xu, xv))))
     return total / 3.0
 

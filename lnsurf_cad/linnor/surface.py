@@ -42,6 +42,9 @@ class LinnorSurface:
             edges[e,1], h = 2e+1 the reverse): the boundary cubic is
             (P_i, P_i + u_ij, P_j + u_ji, P_j).
         vertex_valence: (V,) number of neighbours; vertex_boundary: (V,) on the boundary.
+        ring_start, ring_half: the half-edges from each vertex to its neighbours P_1..P_k
+            in counter-clockwise order are ``ring_half[ring_start[v]:ring_start[v+1]]``
+            (see :meth:`vertex_tangents`).
         vertex_residual: (V,) residual of the tangent system (4) after (5), relative to
             the mean edge length at the vertex (0 where (4) is consistent).
         vertex_S: (V,) S^k of Theorem 4.2 at interior even points (NaN elsewhere),
@@ -50,6 +53,9 @@ class LinnorSurface:
             tangents used), with inconsistent_g1 the measured max G¹ angle (rad) on
             the edges of their facets.
         quad_residual, tri_residual: residual of (7) / (6), relative to the facet size.
+        quad_orientation, tri_orientation: min cosine between the patch normal and the
+            blend of its corner normals (sampled, boundary and corners included); <= 0 is
+            a fold or cusp.
         grids: structured regions merged into single B-spline faces on output.
         curvature_weights: whether ω = shape(i, j) (Sec. 5) was used.
         merge_grids: default of :meth:`to_shell_description`.
@@ -74,12 +80,16 @@ class LinnorSurface:
     tangents: np.ndarray
     vertex_valence: np.ndarray
     vertex_boundary: np.ndarray
+    ring_start: np.ndarray
+    ring_half: np.ndarray
     vertex_residual: np.ndarray
     vertex_S: np.ndarray
     inconsistent_vertices: np.ndarray
     inconsistent_g1: np.ndarray
     quad_residual: np.ndarray
     tri_residual: np.ndarray
+    quad_orientation: np.ndarray
+    tri_orientation: np.ndarray
     grids: tuple[Grid, ...] = field(default=())
     curvature_weights: bool = True
     merge_grids: bool = True
@@ -102,9 +112,27 @@ class LinnorSurface:
         out[1::2] = self.edges[:, ::-1]
         return out
 
+    def vertex_tangents(self, v: int) -> tuple[np.ndarray, np.ndarray]:
+        """Neighbours P_1..P_k of vertex v (counter-clockwise about its normal, from the
+        boundary for boundary vertices) and the tangents u_i at v towards them (k, 3)."""
+        h = self.ring_half[self.ring_start[v]:self.ring_start[v + 1]]
+        return self.halfedges[h, 1], self.tangents[h]
+
     @property
     def is_closed(self) -> bool:
         return bool(np.all(self.edge_faces[:, 1] >= 0))
+
+    def facet_volume(self) -> float:
+        """Signed volume enclosed by the facets (quads split at a diagonal): positive when
+        the facets, hence the patch normals, face outwards.  For closed surfaces pass
+        ``outward=surface.facet_volume() > 0`` to :func:`lnsurf_cad.occ.make_solid`:
+        the fan of a merged grid face's many-vertex loop is no reliable orientation test."""
+        V = self.vertices
+        tris = [self.triangles, self.quads[:, [0, 1, 2]], self.quads[:, [0, 2, 3]]]
+        t = np.concatenate([x for x in tris if len(x)]) if (self.n_quads or self.n_triangles) \
+            else np.zeros((0, 3), dtype=np.int64)
+        a, b, c = V[t[:, 0]], V[t[:, 1]], V[t[:, 2]]
+        return float(np.einsum("ij,ij->", a, np.cross(b, c))) / 6.0
 
     def bbox_diagonal(self) -> float:
         used = self.vertex_valence > 0
@@ -114,27 +142,19 @@ class LinnorSurface:
     # ------------------------------------------------------------------ evaluation
     def evaluate_quads(self, uv) -> np.ndarray:
         """Points of every bicubic patch at parameters uv (M, 2): (Q, M, 3)."""
-        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
-        return quad_eval(self.quad_patches, np.broadcast_to(uv, (self.n_quads,) + uv.shape))
+        return quad_eval(self.quad_patches, np.asarray(uv, dtype=float).reshape(-1, 2))
 
     def evaluate_triangles(self, rst) -> np.ndarray:
         """Points of every cubic triangle at barycentric parameters rst (M, 3): (T, M, 3)."""
-        rst = np.asarray(rst, dtype=float).reshape(-1, 3)
-        return tri_eval_pp(self.tri_patches, np.broadcast_to(rst, (self.n_triangles,) + rst.shape))
+        return tri_eval_pp(self.tri_patches, np.asarray(rst, dtype=float).reshape(-1, 3))
 
     def quad_normals(self, uv) -> np.ndarray:
         """Unit normals x_u × x_v of every bicubic patch at uv (M, 2): (Q, M, 3)."""
-        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
-        _, n = quad_points_normals(self.quad_patches,
-                                   np.broadcast_to(uv, (self.n_quads,) + uv.shape))
-        return n
+        return quad_points_normals(self.quad_patches, np.asarray(uv, float).reshape(-1, 2))[1]
 
     def triangle_normals(self, rst) -> np.ndarray:
         """Unit normals of every cubic triangle at rst (M, 3): (T, M, 3)."""
-        rst = np.asarray(rst, dtype=float).reshape(-1, 3)
-        _, n = tri_points_normals(self.tri_patches,
-                                  np.broadcast_to(rst, (self.n_triangles,) + rst.shape))
-        return n
+        return tri_points_normals(self.tri_patches, np.asarray(rst, float).reshape(-1, 3))[1]
 
     def to_shell_description(self, name: str = "base", merge_grids: bool | None = None):
         """Kernel-neutral :class:`~lnsurf_cad.faces.ShellDescription` (see
@@ -150,28 +170,54 @@ class LinnorSurface:
 
 
 def _unit(x):
-    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    n = np.sqrt(np.einsum("...d,...d->...", x, x))[..., None]
     return x / np.where(n > 0, n, 1.0)
 
 
-def quad_eval(nets, uv):
-    """nets (n, 4, 4, 3), uv (n, M, 2) -> (n, M, 3)."""
-    Bu = bernstein_1d(3, uv[..., 0])
-    Bv = bernstein_1d(3, uv[..., 1])
-    return np.einsum("nma,nmb,nabd->nmd", Bu, Bv, nets)
-
-
-def quad_derivatives(nets, uv):
-    """Points, x_u, x_v of bicubic nets at per-patch parameters (n, M, 2)."""
+def quad_bases(uv):
+    """Basis matrices (..., M, 16) of the value, d/du and d/dv of a bicubic patch at uv
+    (..., M, 2), acting on its net reshaped to (16, 3) (index 4 a + b)."""
     u, v = uv[..., 0], uv[..., 1]
     Bu, Bv = bernstein_1d(3, u), bernstein_1d(3, v)
     Bu2, Bv2 = bernstein_1d(2, u), bernstein_1d(2, v)
-    du = 3.0 * (nets[:, 1:] - nets[:, :-1])
-    dv = 3.0 * (nets[:, :, 1:] - nets[:, :, :-1])
-    x = np.einsum("nma,nmb,nabd->nmd", Bu, Bv, nets)
-    xu = np.einsum("nma,nmb,nabd->nmd", Bu2, Bv, du)
-    xv = np.einsum("nma,nmb,nabd->nmd", Bu, Bv2, dv)
-    return x, xu, xv
+    z = np.zeros(Bu2.shape[:-1] + (1,))
+    dBu = 3.0 * (np.concatenate([z, Bu2], -1) - np.concatenate([Bu2, z], -1))
+    dBv = 3.0 * (np.concatenate([z, Bv2], -1) - np.concatenate([Bv2, z], -1))
+    shape = Bu.shape[:-1] + (16,)
+
+    def outer(p, q):
+        return (p[..., :, None] * q[..., None, :]).reshape(shape)
+
+    return outer(Bu, Bv), outer(dBu, Bv), outer(Bu, dBv)
+
+
+def tri_bases(rst):
+    """Basis matrices (..., M, 10) of the value, d/du and d/dv ((r, s, t) = (1-u-v, u, v))
+    of a cubic triangle at rst (..., M, 3)."""
+    _, D2, D3 = derivative_matrices(3)
+    B3 = tri_basis(3, rst)
+    B2 = tri_basis(2, rst)
+    return B3, B2 @ D3, -(B2 @ D2)
+
+
+def _apply(W, nets):
+    """W (M, K) shared or (n, M, K) per patch, nets (n, K, 3) -> (n, M, 3)."""
+    if W.ndim == 2:  # one GEMM (M, K) @ (K, 3n) instead of n tiny ones
+        n, K, _ = nets.shape
+        out = W @ nets.transpose(1, 0, 2).reshape(K, 3 * n)
+        return out.reshape(len(W), n, 3).transpose(1, 0, 2)
+    return np.matmul(W, nets)
+
+
+def quad_eval(nets, uv):
+    """nets (n, 4, 4, 3), uv (M, 2) shared or (n, M, 2) -> (n, M, 3)."""
+    return _apply(quad_bases(uv)[0], nets.reshape(len(nets), 16, 3))
+
+
+def quad_derivatives(nets, uv):
+    """Points, x_u, x_v of bicubic nets at uv (M, 2) shared or (n, M, 2) per patch."""
+    n16 = nets.reshape(len(nets), 16, 3)
+    return tuple(_apply(W, n16) for W in quad_bases(uv))
 
 
 def quad_points_normals(nets, uv):
@@ -180,19 +226,14 @@ def quad_points_normals(nets, uv):
 
 
 def tri_eval_pp(nets, rst):
-    """nets (n, 10, 3), rst (n, M, 3) -> (n, M, 3)."""
-    return np.einsum("nmk,nkd->nmd", tri_basis(3, rst), nets)
+    """nets (n, 10, 3), rst (M, 3) shared or (n, M, 3) -> (n, M, 3)."""
+    return _apply(tri_basis(3, rst), nets)
 
 
 def tri_derivatives(nets, rst):
-    """Points, x_u, x_v ((r, s, t) = (1-u-v, u, v)) of cubic triangles at (n, M, 3)."""
-    D1, D2, D3 = derivative_matrices(3)
-    B3 = tri_basis(3, rst)
-    B2 = tri_basis(2, rst)
-    x = np.einsum("nmk,nkd->nmd", B3, nets)
-    xu = np.einsum("nmk,kl,nld->nmd", B2, D3, nets)  # d/ds - d/dr
-    xv = -np.einsum("nmk,kl,nld->nmd", B2, D2, nets)  # d/dt - d/dr
-    return x, xu, xv
+    """Points, x_u, x_v ((r, s, t) = (1-u-v, u, v)) of cubic triangles at rst (M, 3)
+    shared or (n, M, 3) per patch."""
+    return tuple(_apply(W, nets) for W in tri_bases(rst))
 
 
 def tri_points_normals(nets, rst):

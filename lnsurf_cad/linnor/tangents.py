@@ -148,19 +148,81 @@ def assemble(V, N, e1, e2, nb, wh, boundary: bool, scaled: bool = True):
     return A, R, xs.reshape(G, 2 * k)
 
 
-def min_norm_solve(A, R, x0, rank_tol: float = RANK_TOL):
+def _cholesky_solve(G, y):
+    """Batched Cholesky solve of SPD systems G z = y, vectorised over the batch (no
+    exceptions: failing pivots are reported).  Returns (z, pivot ratio min d_j / max G_jj)."""
+    B, m, _ = G.shape
+    L = np.zeros_like(G)
+    piv = np.empty((B, m))
+    for j in range(m):
+        d = G[:, j, j] - np.einsum("bk,bk->b", L[:, j, :j], L[:, j, :j])
+        piv[:, j] = d
+        ljj = np.sqrt(np.maximum(d, 1e-300))
+        L[:, j, j] = ljj
+        if j + 1 < m:
+            low = np.einsum("bik,bk->bi", L[:, j + 1:, :j], L[:, j, :j])
+            L[:, j + 1:, j] = (G[:, j + 1:, j] - low) / ljj[:, None]
+
+    def solve(rhs):
+        w = np.empty_like(rhs)
+        for j in range(m):
+            w[:, j] = (rhs[:, j] - np.einsum("bk,bk->b", L[:, j, :j], w[:, :j])) / L[:, j, j]
+        z = np.empty_like(rhs)
+        for j in range(m - 1, -1, -1):
+            z[:, j] = (w[:, j] - np.einsum("bk,bk->b", L[:, j + 1:, j], z[:, j + 1:])) / L[:, j, j]
+        return z
+
+    scale = np.maximum(np.max(np.einsum("bii->bi", G), axis=1), 1e-300)
+    return solve, piv.min(axis=1) / scale
+
+
+#: normal-equation pivots below FAST_PIVOT × the largest diagonal entry send a system to
+#: the SVD (rank-deficient or ill-conditioned: even points, dependent normals)
+FAST_PIVOT = 1e-8
+
+
+def min_norm_solve(A, R, x0, rank_tol: float = RANK_TOL, try_fast: bool = True):
     """x = argmin ||x - x0|| among the least-squares solutions of A x = R (batched).
 
+    Systems with full row rank and a well-conditioned A Aᵀ are solved by the normal
+    equations x = x0 + Aᵀ (A Aᵀ)⁻¹ (R - A x0) (vectorised Cholesky, one step of
+    refinement); the others (rank-deficient: even points, dependent normals) by an SVD
+    with relative rank threshold ``rank_tol`` (only the SVD when ``try_fast`` is False,
+    for systems known to be rank-deficient).
+
     Returns (x, residual ||A x - R||, rank)."""
+    G_, m, n = A.shape
     y = R - np.einsum("gmn,gn->gm", A, x0)
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    smax = s[:, :1]
-    keep = s > rank_tol * np.maximum(smax, 1e-300)
-    inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-    c = np.einsum("gmr,gm->gr", U, y)
-    x = x0 + np.einsum("grn,gr->gn", Vt, inv * c)
-    res_vec = y - np.einsum("gmr,gr->gm", U, np.where(keep, c, 0.0))
-    return x, np.sqrt(np.einsum("gm,gm->g", res_vec, res_vec)), keep.sum(axis=1)
+    x = np.empty_like(x0)
+    res = np.empty(G_)
+    rank = np.empty(G_, dtype=np.int64)
+    slow = np.ones(G_, dtype=bool)
+    if try_fast and m <= n and G_:
+        G = np.einsum("gik,gjk->gij", A, A)
+        solve, ratio = _cholesky_solve(G, y)
+        fast = ratio > FAST_PIVOT
+        if fast.any():
+            z = solve(y)
+            r1 = y - np.einsum("gij,gj->gi", G, z)
+            z += solve(r1)
+            xf = x0 + np.einsum("gmn,gm->gn", A, z)
+            rv = R - np.einsum("gmn,gn->gm", A, xf)
+            x[fast] = xf[fast]
+            res[fast] = np.sqrt(np.einsum("gm,gm->g", rv, rv))[fast]
+            rank[fast] = m
+            slow = ~fast
+    if slow.any():
+        As, ys, xs = A[slow], y[slow], x0[slow]
+        U, s, Vt = np.linalg.svd(As, full_matrices=False)
+        smax = s[:, :1]
+        keep = s > rank_tol * np.maximum(smax, 1e-300)
+        inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
+        c = np.einsum("gmr,gm->gr", U, ys)
+        x[slow] = xs + np.einsum("grn,gr->gn", Vt, inv * c)
+        res_vec = ys - np.einsum("gmr,gr->gm", U, np.where(keep, c, 0.0))
+        res[slow] = np.sqrt(np.einsum("gm,gm->g", res_vec, res_vec))
+        rank[slow] = keep.sum(axis=1)
+    return x, res, rank
 
 
 def even_point_S(V, N, e1, e2, nb, wh):
@@ -229,7 +291,8 @@ def solve_tangents(topo, V, N, wh_half, *, progress=None):
                 nb = np.stack([V[to], N[to]], axis=2)
                 wh = wh_half[hh]
                 A, R, xs = assemble(V[chunk], N[chunk], e1[chunk], e2[chunk], nb, wh, boundary)
-                x, res, rank = min_norm_solve(A, R, xs)
+                # interior even points: (4) is rank-deficient (Theorem 4.1), straight to SVD
+                x, res, rank = min_norm_solve(A, R, xs, try_fast=boundary or k % 2 == 1)
                 x = x.reshape(len(chunk), k, 2)
                 u = (x[..., 0:1] * e1[chunk][:, None, :] + x[..., 1:2] * e2[chunk][:, None, :])
                 tangents[hh.ravel()] = u.reshape(-1, 3)

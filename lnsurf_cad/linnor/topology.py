@@ -301,6 +301,9 @@ def find_grids(topo: Topology, min_cells: int = 2) -> list[Grid]:
     quads = topo.quads
     used = np.zeros(Q, dtype=bool)
     seeded = np.zeros(Q, dtype=bool)
+    # membership in the rectangle being grown: stamp == current seed (no per-seed reset)
+    cell_stamp = np.full(Q, -1, dtype=np.int64)
+    vert_stamp = np.full(topo.n_vertices, -1, dtype=np.int64)
     grids: list[Grid] = []
 
     def step(q, a, d):
@@ -337,20 +340,20 @@ def find_grids(topo: Topology, min_cells: int = 2) -> list[Grid]:
         c = quads[q]
         bottom = [int(c[a]), int(c[(a + 1) % 4])]
         top = [int(c[(a + 3) % 4]), int(c[(a + 2) % 4])]
-        verts = set(bottom) | set(top)
-        cells_set = {q}
+        cell_stamp[q] = seed
+        vert_stamp[bottom + top] = seed
         while True:
             q2, a2 = step(row_q[-1], row_a[-1], 1)
-            if q2 < 0 or used[q2] or q2 in cells_set:
+            if q2 < 0 or used[q2] or cell_stamp[q2] == seed:
                 break
             c2 = quads[q2]
             nb, nt = int(c2[(a2 + 1) % 4]), int(c2[(a2 + 2) % 4])
-            if nb in verts or nt in verts or nb == nt:
+            if vert_stamp[nb] == seed or vert_stamp[nt] == seed or nb == nt:
                 break
             row_q.append(q2)
             row_a.append(a2)
-            cells_set.add(q2)
-            verts.update((nb, nt))
+            cell_stamp[q2] = seed
+            vert_stamp[[nb, nt]] = seed
             bottom.append(nb)
             top.append(nt)
         rows_q = [np.array(row_q)]
@@ -364,7 +367,7 @@ def find_grids(topo: Topology, min_cells: int = 2) -> list[Grid]:
             if np.any(nq < 0):
                 break
             na = adj_side[cq, s] % 4  # entered through its bottom side
-            if np.any(used[nq]) or len(set(nq.tolist()) | cells_set) != len(cells_set) + len(nq):
+            if np.any(used[nq]) or np.any(cell_stamp[nq] == seed) or len(np.unique(nq)) < len(nq):
                 break
             # the new row must be a row: right neighbour of each is the next one
             if len(nq) > 1:
@@ -376,14 +379,14 @@ def find_grids(topo: Topology, min_cells: int = 2) -> list[Grid]:
             c2 = quads[nq]
             ar = np.arange(len(nq))
             newtop = np.concatenate([[c2[0, (na[0] + 3) % 4]], c2[ar, (na + 2) % 4]])
-            if np.any(c2[ar, na] != vrows[-1][:-1]) or len(set(newtop.tolist())) != len(newtop):
+            if np.any(c2[ar, na] != vrows[-1][:-1]) or len(np.unique(newtop)) < len(newtop):
                 break
-            if verts.intersection(newtop.tolist()):
+            if np.any(vert_stamp[newtop] == seed):
                 break
             rows_q.append(nq)
             rows_a.append(na)
-            cells_set.update(nq.tolist())
-            verts.update(newtop.tolist())
+            cell_stamp[nq] = seed
+            vert_stamp[newtop] = seed
             vrows.append(newtop)
         cells = np.stack(rows_q, axis=1)  # (nu, nv)
         if cells.size < min_cells:

@@ -1,0 +1,298 @@
+"""Algorithm LINNOR (Peters 1990) on a triangle/quad mesh: assumptions, Step 1, Step 2.
+
+Pipeline (vectorised; Python loops only over valences and, for merging, grid rows):
+
+1. facets and topology (quads are bicubic patches, their diagonals are not edges);
+2. Assumption 1.1: shape(i, j) < 0 on an edge (an inflection) is refused by name;
+3. curvature weights ω = shape(i, j) (Sec. 5), or 1;
+4. Step 1: the tangent constraints (4) at every data point, solved as (5), batched by
+   valence; inconsistent systems (even points with S^k ≠ 0, Theorem 4.2; dependent
+   normals violating (13)/(14), Theorem 4.5) get least-squares tangents, reported;
+5. boundary cubics from the tangents; Step 2: interior coefficients (6) / (7);
+6. inconsistencies: the G¹ defect they cause is measured on the edges around them and
+   reported in ``notes``; Assumption 1.2 (b) is checked and reported;
+7. structured quad regions are found for merging on output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import ConstructionError, InputError
+from . import tangents as tg
+from .checks import edge_g1, facet_orientation
+from .patches import corner_data, quad_patches, triangle_patches
+from .surface import LinnorSurface
+from .topology import build_topology, facet_halfedges, facets_of, find_grids
+
+#: relative residual (per mean edge length / facet size) above which a system counts as
+#: inconsistent
+CONSISTENCY_TOL = 1e-9
+#: how many places a one-line message names before "and N more"
+_NAMED = 6
+
+
+def _where_v(mesh, i: int) -> str:
+    vl = getattr(mesh, "vertex_lines", None)
+    if vl is not None and 0 <= i < len(vl) and vl[i] > 0:
+        return f"vertex {i} (line {int(vl[i])})"
+    return f"vertex {i}"
+
+
+def _more(n: int) -> str:
+    return f" and {n - _NAMED} more" if n > _NAMED else ""
+
+
+def _mean_ring_length(topo, V):
+    """(V,) mean length of the edges at each vertex."""
+    e = topo.edges
+    L = np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
+    s = np.bincount(e.ravel(), weights=np.repeat(L, 2), minlength=len(V))
+    c = np.bincount(e.ravel(), minlength=len(V))
+    return s / np.maximum(c, 1)
+
+
+def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: bool = True,
+                       strict: bool = False, allow_folds: bool = False,
+                       progress=None) -> LinnorSurface:
+    """LINNOR surface through the mesh vertices with the given normals.
+
+    Args:
+        mesh: a :class:`lnsurf_cad.mesh.Mesh` with consistently oriented facets and unit
+            normals (as returned by :func:`lnsurf_cad.mesh.validate_mesh`); its quads
+            (``mesh.quads``) become bicubic patches, its other triangles cubic patches.
+        curvature_weights: use ω = shape(i, j) for the boundary normals (Sec. 5); False
+            gives the plain algorithm of Sec. 3 (ω = 1).
+        merge_grids: default of :meth:`LinnorSurface.to_shell_description`: structured
+            quad regions become single B-spline faces.
+        strict: raise instead of reporting when a tangent or interior system is
+            inconsistent (G¹ then only holds approximately).
+        allow_folds: return a surface whose patches fold or cusp (flagged in
+            ``quad_orientation`` / ``tri_orientation`` and ``notes``) instead of raising.
+        progress: optional callable(stage: str, fraction: float).
+
+    Returns:
+        The :class:`LinnorSurface`.
+
+    Raises:
+        InputError: data that imply an inflection on an edge (Assumption 1.1), bad
+            topology (non-manifold, inconsistent orientation), non-finite data.
+        ConstructionError: patches that fold or cusp (the patch normal turns against the
+            data normals, Sec. 5; unless ``allow_folds``), or ``strict`` and an
+            inconsistent system.
+    """
+    report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
+    V = np.ascontiguousarray(mesh.vertices, dtype=float)
+    N = np.ascontiguousarray(mesh.normals, dtype=float)
+    src = getattr(mesh, "source", "") or ""
+    pre = f"{src}: " if src else ""
+    quads, tris = facets_of(mesh)
+    if len(quads) + len(tris) == 0:
+        raise InputError(f"{pre}mesh has no facets")
+    report("topology", 0.0)
+    topo = build_topology(quads, tris, len(V), getattr(mesh, "vertex_lines", None))
+    used = topo.valence > 0
+    if not np.all(np.isfinite(V[used])) or not np.all(np.isfinite(N[used])):
+        raise InputError(f"{pre}vertices or normals are not finite")
+    nlen = np.linalg.norm(N[used], axis=1)
+    if np.any(np.abs(nlen - 1.0) > 1e-6):
+        i = int(np.flatnonzero(used)[np.argmax(np.abs(nlen - 1.0) > 1e-6)])
+        raise InputError(f"{pre}{_where_v(mesh, i)}: normal is not of unit length "
+                         "(validate the mesh first)")
+    notes: list[str] = []
+
+    # ---- Assumption 1.1 and the curvature weights
+    sa, sb, shape, flat, half_flat = tg.shape_values(V, N, topo.edges)
+    bad = np.flatnonzero(~flat & ~half_flat & (shape < 0))
+    if len(bad):
+        parts = [f"({int(topo.edges[e, 0])}, {int(topo.edges[e, 1])}) shape {shape[e]:.3g}"
+                 for e in bad[:_NAMED]]
+        raise InputError(
+            f"{pre}{len(bad)} edge(s) where the data imply an inflection (shape(i,j) < 0, "
+            f"Peters Assumption 1.1), so no linear boundary normal exists: edge "
+            + ", ".join(parts) + _more(len(bad))
+            + "; refine the mesh there or use --method ln"
+        )
+    if half_flat.any():
+        hf = np.flatnonzero(half_flat)
+        parts = [f"({int(topo.edges[e, 0])}, {int(topo.edges[e, 1])})" for e in hf[:_NAMED]]
+        notes.append(
+            f"{len(hf)} edge(s) whose chord lies in the tangent plane at one end only "
+            f"(shape 0 or infinite, Assumption 1.1 borderline): weight 1 used on edge "
+            + ", ".join(parts) + _more(len(hf))
+        )
+    omega = shape if curvature_weights else np.ones(len(shape))
+    wh = tg.half_weights(omega)
+
+    # ---- Step 1: tangent constraints
+    report("tangent constraints", 0.1)
+    tangents, resid, deficit, S = tg.solve_tangents(topo, V, N, wh)
+    Lm = _mean_ring_length(topo, V)
+    Lm_safe = np.where(Lm > 0, Lm, 1.0)
+    vres = resid / Lm_safe
+    vS = S / Lm_safe
+    bad_v = np.flatnonzero(used & (vres > CONSISTENCY_TOL))
+
+    # ---- boundary cubics and Step 2
+    report("interior coefficients", 0.5)
+    e = topo.edges
+    cubics = np.stack([V[e[:, 0]], V[e[:, 0]] + tangents[0::2], V[e[:, 1]] + tangents[1::2],
+                       V[e[:, 1]]], axis=1)
+    qh = facet_halfedges(topo.quad_edges, topo.quad_forward)
+    th = facet_halfedges(topo.tri_edges, topo.tri_forward)
+    qn, qp, qwn, qwp = corner_data(tangents, wh, qh)
+    qnets, qres, _ = quad_patches(V[topo.quads], N[topo.quads], qn, qp, qwn, qwp)
+    tn, tp, twn, twp = corner_data(tangents, wh, th)
+    tnets, tres, _ = triangle_patches(V[topo.triangles], N[topo.triangles], tn, tp, twn, twp)
+
+    def facet_size(f):
+        if len(f) == 0:
+            return np.zeros(0)
+        P = V[f]
+        return np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1)
+
+    qres_rel = qres / np.maximum(facet_size(topo.quads), 1e-300)
+    tres_rel = tres / np.maximum(facet_size(topo.triangles), 1e-300)
+
+    # ---- Assumption 1.2 (b): projected facet edges at each corner span less than π
+    badly_distributed = _check_distribution(topo, V, N, notes)
+
+    report("grids", 0.8)
+    grids = tuple(find_grids(topo)) if merge_grids else ()
+    surface = LinnorSurface(
+        vertices=V, normals=N, quads=topo.quads, triangles=topo.triangles,
+        quad_patches=qnets, tri_patches=tnets, edges=topo.edges, edge_cubics=cubics,
+        edge_weights=omega, quad_edges=topo.quad_edges, quad_forward=topo.quad_forward,
+        tri_edges=topo.tri_edges, tri_forward=topo.tri_forward,
+        edge_faces=topo.edge_faces, edge_sides=topo.edge_sides, tangents=tangents,
+        vertex_valence=topo.valence, vertex_boundary=topo.ring_boundary,
+        ring_start=topo.ring_start, ring_half=topo.ring_half,
+        vertex_residual=vres, vertex_S=vS,
+        inconsistent_vertices=bad_v, inconsistent_g1=np.zeros(len(bad_v)),
+        quad_residual=qres_rel, tri_residual=tres_rel,
+        quad_orientation=np.ones(len(topo.quads)), tri_orientation=np.ones(len(topo.triangles)),
+        grids=grids,
+        curvature_weights=bool(curvature_weights), merge_grids=bool(merge_grids),
+        notes=(),
+    )
+
+    # ---- folds and cusps (sampled orientation of every patch)
+    report("orientation", 0.85)
+    qo, to = facet_orientation(surface)
+    surface = replace(surface, quad_orientation=qo, tri_orientation=to)
+    fq = np.flatnonzero(~(qo > 0))
+    ft = np.flatnonzero(~(to > 0))
+    if len(fq) or len(ft):
+        names = [f"quad {q} (vertices {', '.join(map(str, topo.quads[q]))}, min cos "
+                 f"{qo[q]:.2f})" for q in fq[:_NAMED]]
+        names += [f"triangle {t} (vertices {', '.join(map(str, topo.triangles[t]))}, min cos "
+                  f"{to[t]:.2f})" for t in ft[:max(0, _NAMED - len(names))]]
+        hint = ("refine the mesh there" if curvature_weights
+                else "use the curvature weights (Peters Sec. 5)")
+        if badly_distributed:
+            hint = ("the data are not well distributed (Assumption 1.2 (b)) at vertex "
+                    + ", ".join(map(str, badly_distributed[:_NAMED]))
+                    + _more(len(badly_distributed)) + "; " + hint)
+        msg = (f"{pre}{len(fq) + len(ft)} patch(es) fold or cusp (patch normal against the "
+               f"data normals): " + "; ".join(names) + _more(len(fq) + len(ft)) + f"; {hint}")
+        if not allow_folds:
+            raise ConstructionError(msg, elements=list(fq) + [len(topo.quads) + t for t in ft])
+        notes.append(msg)
+
+    # ---- report inconsistencies with their measured G¹ defect
+    bad_q = np.flatnonzero(qres_rel > CONSISTENCY_TOL)
+    bad_t = np.flatnonzero(tres_rel > CONSISTENCY_TOL)
+    g1_v = np.zeros(len(bad_v))
+    if len(bad_v):
+        g1_v = _vertex_defects(surface, bad_v)
+        parts = []
+        for i, v in enumerate(bad_v[:_NAMED]):
+            k = int(topo.valence[v])
+            kind = "even point" if k % 2 == 0 and not topo.ring_boundary[v] else "point"
+            sk = f", S^k {vS[v]:.2e}" if np.isfinite(vS[v]) else ""
+            parts.append(f"{_where_v(mesh, int(v))} ({kind}, {k} neighbours, residual "
+                         f"{vres[v]:.2e}{sk}, G1 defect {g1_v[i]:.2e} rad)")
+        msg = (f"{len(bad_v)} data point(s) whose tangent constraints (4) are inconsistent "
+               f"(Peters Thm 4.2/4.5): least-squares tangents used, the surface is G1 only "
+               f"up to max {g1_v.max():.2e} rad there: " + "; ".join(parts) + _more(len(bad_v)))
+        if strict:
+            raise ConstructionError(msg, elements=bad_v.tolist())
+        notes.append(msg)
+    if len(bad_q) or len(bad_t):
+        Q = len(topo.quads)
+        els = np.concatenate([bad_q, Q + bad_t])
+        ed = np.unique(np.concatenate([topo.quad_edges[bad_q].ravel(),
+                                       topo.tri_edges[bad_t].ravel()]))
+        _, ang, _ = edge_g1(surface, ed)
+        worst = float(ang.max()) if len(ang) else 0.0
+        names = [f"quad {q}" for q in bad_q[:_NAMED]]
+        names += [f"triangle {t}" for t in bad_t[:max(0, _NAMED - len(names))]]
+        msg = (f"{len(els)} facet(s) whose interior system ((6) triangles, (7) quads) is "
+               f"inconsistent (dependent normals, Thm 4.7): closest coefficients used, G1 "
+               f"defect up to {worst:.2e} rad on their edges: " + ", ".join(names)
+               + _more(len(els)))
+        if strict:
+            raise ConstructionError(msg, elements=els.tolist())
+        notes.append(msg)
+    # rank deficits beyond the structural one (1 at even and boundary points, Thm 4.1):
+    # dependent normals, Theorem 4.5 (planar or cylindrical data)
+    k_ = topo.valence
+    structural = np.where(topo.ring_boundary | (k_ % 2 == 0), 1, 0)
+    dep = np.flatnonzero(used & (deficit > structural))
+    if len(dep):
+        notes.append(
+            f"{len(dep)} data point(s) with dependent normals (D_i = det(N, N_i, N_i+1) = 0, "
+            f"Peters Thm 4.5: planar or cylindrical data): free tangent components taken "
+            f"closest to U* by (5): vertex " + ", ".join(map(str, dep[:_NAMED])) + _more(len(dep))
+        )
+    if grids:
+        cells = sum(g.cells.size for g in grids)
+        notes.append(f"{len(grids)} structured quad region(s) ({cells} patches) merged into "
+                     "single B-spline faces (triple interior knots)")
+    report("done", 1.0)
+    return replace(surface, inconsistent_g1=g1_v, notes=tuple(notes))
+
+
+def _vertex_defects(surface, verts):
+    """Max measured G¹ angle on the edges of the facets around each vertex."""
+    vs = np.asarray(verts, dtype=np.int64)
+    pos = np.full(len(surface.vertices), -1, dtype=np.int64)
+    pos[vs] = np.arange(len(vs))
+    facets = [(f, fe) for f, fe in ((surface.quads, surface.quad_edges),
+                                    (surface.triangles, surface.tri_edges)) if len(f)]
+    hits = [(f, fe, np.nonzero(pos[f] >= 0)) for f, fe in facets]
+    ed = np.unique(np.concatenate([fe[r].ravel() for f, fe, (r, c) in hits]))
+    e, ang, _ = edge_g1(surface, ed)
+    angle_of_edge = np.zeros(len(surface.edges))
+    angle_of_edge[e] = ang
+    out = np.zeros(len(vs))
+    for f, fe, (r, c) in hits:
+        np.maximum.at(out, pos[f[r, c]], angle_of_edge[fe[r]].max(axis=1))
+    return out
+
+
+def _check_distribution(topo, V, N, notes):
+    """Assumption 1.2 (b): at every facet corner the projections of its two edges into
+    the tangent plane span an angle in (0, π) (counter-clockwise about N)."""
+    bad_corners = []
+    for f in (topo.quads, topo.triangles):
+        if len(f) == 0:
+            continue
+        P = V[f]
+        Nn = N[f]
+        a = np.roll(P, -1, axis=1) - P
+        b = np.roll(P, 1, axis=1) - P
+        d = np.einsum("fcd,fcd->fc", np.cross(a, b), Nn)
+        scale = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+        r, c = np.nonzero(d <= 1e-12 * scale)
+        bad_corners.extend(int(f[i, j]) for i, j in zip(r, c, strict=True))
+    u = sorted(set(bad_corners))
+    if u:
+        notes.append(
+            f"{len(u)} data point(s) where the data are not well distributed (Assumption "
+            f"1.2 (b): projected facet edges span an angle >= pi): vertex "
+            + ", ".join(map(str, u[:_NAMED])) + _more(len(u))
+        )
+    return u
