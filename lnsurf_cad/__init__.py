@@ -32,25 +32,36 @@ __all__ = [
 
 
 def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: bool = False,
-                progress=None):
+                progress=None, curvature_weights: bool = True, merge_grids: bool = True):
     """Interpolate a mesh's vertices and normals by a G¹ spline surface.
 
     Args:
         mesh: a :class:`Mesh` (validated with :func:`validate_mesh` if not already).
-        method: ``"ln"`` (Jüttler–Sampoli LN macro elements).
-        repair: use the construction's free choices where the defaults fold.
+        method: ``"ln"`` (Jüttler–Sampoli LN macro elements: quartic, exact rational
+            offsets) or ``"linnor"`` (Peters' cubic/bicubic LINNOR: lowest degree, quads
+            natively, no exact offsets).
+        repair: (ln) use the construction's free choices where the defaults fold.
         allow_folds: return a surface with folded elements flagged instead of raising.
         progress: optional callable(stage, fraction).
+        curvature_weights: (linnor) ω = shape(i, j) of Peters' Section 5.
+        merge_grids: (linnor) merge regular quad grids into one B-spline face each.
 
     Returns:
-        :class:`lnsurf_cad.ln.surface.LNSurface`.
+        :class:`lnsurf_cad.ln.surface.LNSurface` or
+        :class:`lnsurf_cad.linnor.LinnorSurface`.
 
     Raises:
         InputError: the mesh is unusable; ConstructionError: elements stay folded.
     """
-    if method != "ln":
-        raise InputError(f"unknown method {method!r} (available: ln)")
+    if method not in ("ln", "linnor"):
+        raise InputError(f"unknown method {method!r} (available: ln, linnor)")
+    mesh = validate_mesh(mesh)  # idempotent; meshes built from arrays get checked here
+    if method == "linnor":
+        from .linnor import interpolate_linnor
+
+        return interpolate_linnor(mesh, curvature_weights=curvature_weights,
+                                  merge_grids=merge_grids, allow_folds=allow_folds,
+                                  progress=progress)
     from .ln.build import interpolate_ln
 
-    mesh = validate_mesh(mesh)  # idempotent; meshes built from arrays get checked here
     return interpolate_ln(mesh, repair=repair, allow_folds=allow_folds, progress=progress)

@@ -11,7 +11,7 @@ import sys
 import time
 
 from . import __version__
-from .errors import LNSurfError
+from .errors import InputError, LNSurfError
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 3
@@ -34,7 +34,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     ip.add_argument("input", help="mesh file: OBJ (v/vn/f), PLY with normals, or STL")
     ip.add_argument("-o", "--output", required=True, help="output STEP file")
-    ip.add_argument("--method", default="ln", choices=["ln"], help="construction (default: ln)")
+    ip.add_argument("--method", default="ln", choices=["ln", "linnor"],
+                    help="ln: quartic LN macro elements with exact rational offsets (default); "
+                    "linnor: Peters' cubic/bicubic C1 interpolant, quads natively, no offsets")
+    ip.add_argument("--no-curvature-weights", action="store_true",
+                    help="linnor: omega = 1 instead of shape(i, j) (Peters, Section 5)")
+    ip.add_argument("--no-merge", action="store_true",
+                    help="linnor: keep one face per quad instead of merging regular grids")
     ip.add_argument(
         "--offset", type=float, action="append", default=[], metavar="D",
         help="also write the exact offset at distance D (positive along the normals); "
@@ -96,6 +102,12 @@ def _interpolate(args) -> int:
     from . import interpolate, read_mesh
     from .checks import measure_ln, shell_edge_gap
 
+    if args.method == "linnor" and args.offset:
+        raise InputError(
+            "--offset: LINNOR surfaces have no exactly rational offsets (their normals are "
+            "not linear); use --method ln for exact rational offsets"
+        )
+
     times = {}
     prog = _Progress(not args.quiet)
     try:
@@ -108,7 +120,9 @@ def _interpolate(args) -> int:
 
         t = time.perf_counter()
         surface = interpolate(mesh, method=args.method, repair=not args.no_repair,
-                              allow_folds=args.allow_folds, progress=stage)
+                              allow_folds=args.allow_folds, progress=stage,
+                              curvature_weights=not args.no_curvature_weights,
+                              merge_grids=not args.no_merge)
         times["core"] = time.perf_counter() - t
         bodies = [surface.to_shell_description("base")]
         offsets = []
@@ -146,8 +160,14 @@ def _interpolate(args) -> int:
         times["step"] = time.perf_counter() - t
     finally:
         prog.close()
-    ex = measure_ln(surface)
-    gaps = [shell_edge_gap(b) for b in bodies]
+    if args.method == "linnor":
+        from .linnor import description_edge_gap, measure_linnor
+
+        ex = measure_linnor(surface)
+        gaps = [description_edge_gap(b) for b in bodies]
+    else:
+        ex = measure_ln(surface)
+        gaps = [shell_edge_gap(b) for b in bodies]
     if not args.quiet:
         _summary(args, mesh, surface, bodies, offsets, ex, gaps, times)
     context = dict(mesh=mesh, surface=surface, bodies=bodies, offsets=offsets, exactness=ex,
@@ -165,19 +185,31 @@ def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times):
 
     out = sys.stdout
     size = surface.bbox_diagonal()
-    counts = np.bincount(surface.status, minlength=len(STATUS_NAMES))
-    print(f"lnsurf-cad {__version__}: {args.input} -> {args.output}", file=out)
-    print(f"  mesh        {mesh.n_vertices} vertices, {mesh.n_faces} triangles, "
-          f"model size {size:.4g}", file=out)
-    for note in tuple(mesh.notes) + tuple(surface.notes):
+    print(f"lnsurf-cad {__version__}: {args.input} -> {args.output}  (method {args.method})",
+          file=out)
+    mesh_notes = tuple(mesh.notes)
+    if args.method == "linnor":  # LINNOR takes the quads natively
+        mesh_notes = tuple(n for n in mesh_notes if "quads split" not in n)
+        print(f"  mesh        {mesh.n_vertices} vertices, {surface.n_quads} quads, "
+              f"{surface.n_triangles} triangles, model size {size:.4g}", file=out)
+    else:
+        print(f"  mesh        {mesh.n_vertices} vertices, {mesh.n_faces} triangles, "
+              f"model size {size:.4g}", file=out)
+    for note in mesh_notes + tuple(surface.notes):
         print(f"  note        {note}", file=out)
-    status = ", ".join(f"{STATUS_NAMES[k]} {c}" for k, c in enumerate(counts) if c)
-    print(f"  elements    {surface.n_elements} macro elements: {status}", file=out)
+    if args.method == "linnor":
+        print(f"  patches     {surface.n_quads} bicubic, {surface.n_triangles} cubic triangles",
+              file=out)
+    else:
+        counts = np.bincount(surface.status, minlength=len(STATUS_NAMES))
+        status = ", ".join(f"{STATUS_NAMES[k]} {c}" for k, c in enumerate(counts) if c)
+        print(f"  elements    {surface.n_elements} macro elements: {status}", file=out)
     for b, g in zip(bodies, gaps, strict=True):
         print(f"  body        '{b.name}': {b.n_faces} faces, edge gap {g:.1e} x size", file=out)
+    extra = (f"LN {ex.ln_angle:.1e} rad" if hasattr(ex, "ln_angle")
+             else f"boundary normal {ex.boundary_normal_angle:.1e} rad")
     print(f"  exactness   interpolation {ex.interpolation_error:.1e} x size, vertex normals "
-          f"{ex.normal_angle:.1e} rad, G1 angle {ex.g1_angle:.1e} rad, LN {ex.ln_angle:.1e} rad",
-          file=out)
+          f"{ex.normal_angle:.1e} rad, G1 angle {ex.g1_angle:.1e} rad, {extra}", file=out)
     for d, _off, _desc, err, si, *back in offsets:
         warn = f", WARNING: singular/self-intersecting at {len(si)} element(s)" if len(si) else ""
         bk = back[0] if back else None

@@ -134,3 +134,16 @@ def test_self_intersecting_offset_is_written_with_warning(tmp_path, capsys):
     out = tmp_path / "o.step"
     code, so, _ = run(["interpolate", str(src), "-o", str(out), "--offset", "-6.5"], capsys)
     assert code == 0 and "WARNING" in so and "self-intersecting" in so
+
+
+def test_linnor_method_on_quads_and_offset_refused(tmp_path, capsys):
+    pytest.importorskip("OCP")
+    out = tmp_path / "saddle.step"
+    code, so, _ = run(["interpolate", os.path.join(SAMPLES, "linnor_saddle.obj"), "-o", str(out),
+                       "--method", "linnor"], capsys)
+    assert code == 0 and out.exists()
+    assert "4 quads" in so and "quads split" not in so and "merged" in so
+    code, _, se = run(["interpolate", os.path.join(SAMPLES, "linnor_saddle.obj"),
+                       "-o", str(tmp_path / "x.step"), "--method", "linnor", "--offset", "1"],
+                      capsys)
+    assert code == 2 and "--method ln" in se and not (tmp_path / "x.step").exists()
