@@ -1,0 +1,467 @@
+"""Headless FreeCAD check of the LN Surfaces workbench: ``freecadcmd headless_check.py``.
+
+Run by tests/test_freecad_workbench.py with HOME pointing to a temporary folder whose
+FreeCAD Mod folder links the repository's ``workbench``.  Writes a JSON report to
+$LNSURF_RESULT (and between LNSURF_RESULT_BEGIN/END on stdout); $LNSURF_TMP is the
+scratch folder.
+"""
+
+import importlib.util
+import os
+import sys
+import time
+import zipfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+
+import common as C  # noqa: E402
+import FreeCAD  # noqa: E402
+import numpy as np  # noqa: E402
+import Part  # noqa: E402
+
+TMP = os.environ.get("LNSURF_TMP", "/tmp")
+OFFSET_AVAILABLE = importlib.util.find_spec("lnsurf_cad") is not None  # refined in main
+
+
+def check_base(R, name, obj, v, size_tol=1e-9, g1_tol=1e-8):
+    shape = obj.Shape
+    info = {
+        "valid_object": obj.isValid(),
+        "state": list(obj.State),
+        "shape_type": shape.ShapeType,
+        "shape_valid": shape.isValid(),
+        "faces": len(shape.Faces),
+        "Faces": obj.Faces,
+        "Elements": obj.Elements,
+        "MaxG1Angle": obj.MaxG1Angle,
+        "InterpolationError": obj.InterpolationError,
+        "Status": obj.Status,
+        "edge_uses": C.shared_edge_stats(shape),
+    }
+    t = time.time()
+    info["interpolation_distToShape"] = C.interpolation_error(shape, v)
+    info["g1_angle_shape"], info["g1_edges"] = C.g1_angle(shape)
+    info["measure_seconds"] = time.time() - t
+    R[name] = info
+    if not (info["valid_object"] and info["shape_valid"]):
+        R.fail(f"{name}: invalid ({info['state']})")
+    if info["interpolation_distToShape"] > size_tol:
+        R.fail(f"{name}: interpolation {info['interpolation_distToShape']:.3g} > {size_tol}")
+    if g1_tol is not None and info["g1_angle_shape"] > g1_tol:
+        R.fail(f"{name}: G1 angle {info['g1_angle_shape']:.3g} > {g1_tol}")
+    if set(info["edge_uses"]) - {"1", "2"}:
+        R.fail(f"{name}: edges used by other than 1 or 2 faces: {info['edge_uses']}")
+    return info
+
+
+def check_part_api(R, features, obj):
+    """The faces read back from the BRep text equal Part.BSplineSurface built with
+    buildFromPolesMultsKnots from the same description (poles bit for bit)."""
+    from FreeCAD import Base
+
+    desc = obj.Proxy.ln_surface(obj).to_shell_description(obj.Label)
+    block = desc.blocks[0]
+    L = block.layout
+    worst_pole, worst_value = 0.0, 0.0
+    rng = np.random.default_rng(1)
+    faces = obj.Shape.Faces
+    for f in range(0, block.n_faces, max(1, block.n_faces // 25)):
+        s = Part.BSplineSurface()
+        poles = [[Base.Vector(*p) for p in row] for row in block.poles[f].tolist()]
+        s.buildFromPolesMultsKnots(poles, L.mults_u.tolist(), L.mults_v.tolist(),
+                                   L.knots_u.tolist(), L.knots_v.tolist(), False, False,
+                                   L.degree_u, L.degree_v)
+        mine = faces[f].Surface
+        a = np.array([[tuple(p) for p in row] for row in mine.getPoles()])
+        worst_pole = max(worst_pole, float(np.abs(a - block.poles[f]).max()))
+        for u, v in rng.random((5, 2)).tolist():
+            worst_value = max(worst_value, (mine.value(u, v) - s.value(u, v)).Length)
+    R["part_api_crosscheck"] = {"max_pole_difference": worst_pole,
+                                "max_value_difference": worst_value}
+    if worst_pole != 0.0 or worst_value > 1e-14:
+        R.fail(f"poles differ from the description: {worst_pole}, {worst_value}")
+
+
+def check_offsets(R, features, base, v):
+    info = {"available": OFFSET_AVAILABLE}
+    R["offset"] = info
+    off = features.makeLNOffset(base, 0.5, name="Offset05")
+    off2 = features.makeLNOffset(base, -0.25, name="OffsetM025")
+    info["default_distance"] = features.DEFAULT_OFFSET
+    if not OFFSET_AVAILABLE:
+        info["state"] = list(off.State)
+        info["status"] = off.Status
+        info["shape_null"] = off.Shape.isNull()
+        if off.isValid() or not off.Shape.isNull() or "offset" not in off.Status:
+            R.fail("offset without lnsurf_cad.ln.offset should be invalid with a message")
+        return [off, off2]
+    size = C.shape_size(base.Shape)
+    for o, d in ((off, 0.5), (off2, -0.25)):
+        key = o.Name
+        item = {"valid": o.isValid(), "shape_valid": o.Shape.isValid(),
+                "shape_type": o.Shape.ShapeType,
+                "faces": len(o.Shape.Faces), "Status": o.Status,
+                "ForwardError": o.ForwardError, "SelfIntersections": o.SelfIntersections,
+                "degenerated_edges": sum(e.Degenerated for e in o.Shape.Edges),
+                "edge_uses": C.shared_edge_stats(o.Shape)}
+        item["distance_error"], item["distance_points"] = C.offset_distance_error(
+            o.Shape, base.Shape, d)
+        if o is off:
+            item["g1_angle_shape"], item["g1_edges"] = C.g1_angle(o.Shape, 2)
+        info[key] = item
+        if not (item["valid"] and item["shape_valid"]):
+            R.fail(f"{key}: invalid")
+        if item["distance_error"] > 1e-9:
+            R.fail(f"{key}: offset distance error {item['distance_error']:.3g}")
+        if item.get("g1_angle_shape", 0) > 1e-8:
+            R.fail(f"{key}: offset G1 angle {item['g1_angle_shape']:.3g}")
+    # change the distance and recompute: rebuilt exactly
+    off.Distance = 0.75
+    off.Document.recompute()
+    info["changed_distance_error"] = C.offset_distance_error(off.Shape, base.Shape, 0.75)[0]
+    info["changed_valid"] = off.isValid() and off.Shape.isValid()
+    if info["changed_distance_error"] > 1e-9 or not info["changed_valid"]:
+        R.fail("offset after changing Distance is wrong")
+    info["size"] = size
+    return [off, off2]
+
+
+def check_error(R, features, doc):
+    bad = os.path.join(TMP, "bad.obj")
+    with open(bad, "w") as fh:
+        fh.write("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvn 0 0 1\nvn 0 0 1\nf 1//1 2//2 9//3\n")
+    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_BEGIN\n")
+    obj = features.makeLNSurface(source_file=bad, doc=doc, name="Bad")
+    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_END\n")
+    R["error_case"] = {"state": list(obj.State), "valid": obj.isValid(),
+                       "shape_null": obj.Shape.isNull(), "Status": obj.Status,
+                       "status_string": obj.getStatusString()}
+    if obj.isValid() or not obj.Shape.isNull() or "out of range" not in obj.Status:
+        R.fail("bad mesh: feature should be invalid with an empty shape and the message")
+    return obj
+
+
+def check_linnor(R, features, doc, obj_path, v):
+    """Method 'linnor' (where the core has it): a valid shell through the vertices (G1
+    only up to the method's own measured defect); its offset fails with one message."""
+    if "linnor" not in features.METHODS:
+        R["linnor"] = {"available": False}
+        return
+    obj = features.makeLNSurface(source_file=obj_path, method="linnor", doc=doc,
+                                 name="Linnor")
+    info = {"available": True, "valid": obj.isValid(), "shape_valid": obj.Shape.isValid(),
+            "faces": len(obj.Shape.Faces), "MaxG1Angle": obj.MaxG1Angle,
+            "interpolation_distToShape": C.interpolation_error(obj.Shape, v),
+            "g1_angle_shape": C.g1_angle(obj.Shape, 3)[0]}
+    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_BEGIN\n")
+    off = features.makeLNOffset(obj, 1.0, doc=doc, name="LinnorOffset")
+    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_END\n")
+    info["offset_state"] = list(off.State)
+    info["offset_status"] = off.Status
+    R["linnor"] = info
+    if not (info["valid"] and info["shape_valid"]) or info["interpolation_distToShape"] > 1e-9:
+        R.fail(f"linnor surface: {info}")
+    if abs(info["g1_angle_shape"] - info["MaxG1Angle"]) > 0.5 * info["MaxG1Angle"] + 1e-9:
+        R.fail(f"linnor: G1 on the shape {info['g1_angle_shape']} vs core {info['MaxG1Angle']}")
+    if off.isValid() or "Method 'ln'" not in off.Status:
+        R.fail(f"offset of a linnor surface should fail clearly: {off.Status}")
+    doc.removeObject(off.Name)
+    doc.removeObject(obj.Name)
+
+
+def check_save_reopen(R, features, doc, names):
+    path = os.path.join(TMP, "ln_test.FCStd")
+    doc.saveAs(path)
+    with zipfile.ZipFile(path) as z:
+        xml = z.read("Document.xml").decode("utf-8", "replace")
+    import re
+
+    proxies = re.findall(r'<Python value="([^"]*)"', xml)
+    R["proxy_state_lengths"] = sorted({len(p) for p in proxies})
+    if not proxies or max(len(p) for p in proxies) > 200:
+        R.fail(f"proxy states missing or too large: {R.data['proxy_state_lengths']}")
+    faces_before = {n: len(doc.getObject(n).Shape.Faces) for n in names}
+    FreeCAD.closeDocument(doc.Name)
+    doc2 = FreeCAD.openDocument(path)
+    info = {"faces_before": faces_before}
+    info["faces_restored"] = {n: len(doc2.getObject(n).Shape.Faces) for n in names}
+    info["proxies"] = {n: type(doc2.getObject(n).Proxy).__name__ for n in names}
+    # an offset recomputed alone must rebuild its base's surface from the source
+    offsets = [n for n in names if features.is_ln_offset(doc2.getObject(n))]
+    for n in offsets:
+        doc2.getObject(n).touch()
+    doc2.recompute()
+    info["offsets_alone_valid"] = {n: doc2.getObject(n).isValid() for n in offsets}
+    for o in doc2.Objects:
+        o.touch()
+    doc2.recompute()
+    info["valid_after_recompute"] = {n: doc2.getObject(n).isValid() for n in names}
+    info["faces_after_recompute"] = {n: len(doc2.getObject(n).Shape.Faces) for n in names}
+    R["save_reopen"] = info
+    if info["faces_restored"] != faces_before or info["faces_after_recompute"] != faces_before:
+        R.fail("faces differ after save/reopen/recompute")
+    if OFFSET_AVAILABLE and not all(info["offsets_alone_valid"].values()):
+        R.fail("offset recomputed alone after reopening failed")
+    if not all(v for k, v in info["valid_after_recompute"].items()
+               if OFFSET_AVAILABLE or not k.startswith("Offset")):
+        R.fail(f"invalid after reopen+recompute: {info['valid_after_recompute']}")
+    return doc2
+
+
+def check_export(R, export, objs):
+    import Import
+
+    path = os.path.join(TMP, "milling.step")
+    export.export_step(objs, path)
+    text = open(path, encoding="utf-8", errors="replace").read()
+    shape = Part.read(path)
+    info = {"size_bytes": os.path.getsize(path),
+            "names_in_file": {o.Label: (f"'{o.Label}'" in text) for o in objs},
+            "faces_written": sum(len(o.Shape.Faces) for o in objs),
+            "faces_read": len(shape.Faces), "read_valid": shape.isValid()}
+    d = FreeCAD.newDocument("StepBack")
+    # FreeCAD 0.20.2 (Debian) segfaults in Import.insert headless with the default
+    # merge=True, even for two boxes; merge=False works
+    Import.insert(path, d.Name, merge=False, useLinkGroup=False)
+    parts = [o for o in d.Objects if o.TypeId == "Part::Feature" and len(o.Shape.Faces)]
+    info["inserted"] = {o.Label: len(o.Shape.Faces) for o in parts}
+    info["inserted_valid"] = all(o.Shape.isValid() for o in parts)
+    FreeCAD.closeDocument(d.Name)
+    # failures leave nothing behind
+    missing = os.path.join(TMP, "no_such_dir", "x.step")
+    try:
+        export.export_step(objs, missing)
+        info["missing_dir"] = "no error"
+    except Exception as exc:  # noqa: BLE001
+        info["missing_dir"] = f"{type(exc).__name__}: {exc}"
+    leftovers = [f for f in os.listdir(TMP) if f.startswith(".lnsurf-")]
+    info["leftover_temp_files"] = leftovers
+    R["export"] = info
+    if info["faces_read"] != info["faces_written"] or not info["read_valid"]:
+        R.fail("STEP read back: face count or validity")
+    if not all(info["names_in_file"].values()):
+        R.fail(f"STEP names missing: {info['names_in_file']}")
+    if sorted(info["inserted"].values()) != sorted(len(o.Shape.Faces) for o in objs):
+        R.fail(f"Import.insert bodies {info['inserted']}")
+    if "InputError" not in info["missing_dir"] or leftovers:
+        R.fail("export to a missing folder must fail cleanly")
+
+
+def cone_description():
+    """Four rational quarter-cone faces (apex = degenerate edges): exercises weights,
+    rational edges and degenerate edges like the offsets will."""
+    from lnsurf_cad.faces import BSplineLayout, FaceBlock, ShellDescription
+
+    R0, H = 2.0, 3.0
+    w = np.sqrt(0.5)
+    corners = [(R0, 0), (0, R0), (-R0, 0), (0, -R0)]
+    vertices = [(x, y, 0.0) for x, y in corners] + [(0.0, 0.0, H)]
+    apex = 4
+    edge_vertices, edge_poles, edge_weights, degenerate = [], [], [], []
+
+    def add_edge(a, b, poles, weights, deg=False):
+        edge_vertices.append((a, b))
+        edge_poles.append(poles)
+        edge_weights.append(weights)
+        degenerate.append(deg)
+        return len(edge_vertices) - 1
+
+    arcs, sides, apexes = [], [], []
+    for q in range(4):
+        (x0, y0), (x1, y1) = corners[q], corners[(q + 1) % 4]
+        mid = (x0 + x1, y0 + y1, 0.0)
+        arcs.append(add_edge(q, (q + 1) % 4, [(x0, y0, 0.0), mid, (x1, y1, 0.0)], [1, w, 1]))
+    for q in range(4):
+        x0, y0 = corners[q]
+        p0, p1 = (x0, y0, 0.0), (0.0, 0.0, H)
+        sides.append(add_edge(q, apex, [p0, tuple((np.add(p0, p1) / 2).tolist()), p1],
+                              [1, 1, 1]))
+    for _q in range(4):
+        apexes.append(add_edge(apex, apex, [(0.0, 0.0, H)] * 3, [1, 1, 1], deg=True))
+    poles, weights, loop_edges, loop_forward, pcurves = [], [], [], [], []
+    for q in range(4):
+        (x0, y0), (x1, y1) = corners[q], corners[(q + 1) % 4]
+        arc = [(x0, y0, 0.0), (x0 + x1, y0 + y1, 0.0), (x1, y1, 0.0)]
+        poles.append([[p, (0.0, 0.0, H)] for p in arc])  # u: arc (3), v: base -> apex (2)
+        weights.append([[1, 1], [w, w], [1, 1]])
+        # loop (u, v): (0,0) -arc-> (1,0) -side q+1-> (1,1) -apex-> (0,1) -side q-> (0,0)
+        loop_edges.append([arcs[q], sides[(q + 1) % 4], apexes[q], sides[q]])
+        loop_forward.append([True, True, True, False])
+        pcurves.append([[(0, 0), (1, 0)], [(1, 0), (1, 1)], [(1, 1), (0, 1)],
+                        [(0, 0), (0, 1)]])
+    layout = BSplineLayout(2, 1, np.array([0.0, 1.0]), np.array([3, 3]),
+                           np.array([0.0, 1.0]), np.array([2, 2]))
+    block = FaceBlock(layout, np.array(poles, float), np.array(weights, float),
+                      np.array(loop_edges), np.array(loop_forward), np.array(pcurves, float),
+                      np.arange(4))
+    return ShellDescription("cone", np.array(vertices, float), np.array(edge_vertices),
+                            np.array(edge_poles, float), np.array(edge_weights, float),
+                            (block,), boundary_edges=np.array(arcs),
+                            edge_degenerate=np.array(degenerate))
+
+
+def closed_ellipsoid(n=4):
+    """The octant mesh mirrored into all 8 octants (exact zeros on the planes merge)."""
+    v, f, nrm = C.ellipsoid_octant(n)
+    verts, normals, faces, index = [], [], [], {}
+    for sx in (1, -1):
+        for sy in (1, -1):
+            for sz in (1, -1):
+                s = np.array([sx, sy, sz], float)
+                local = []
+                for p, q in zip(v * s, nrm * s, strict=True):
+                    key = tuple(p.tolist())
+                    if key not in index:
+                        index[key] = len(verts)
+                        verts.append(p)
+                        normals.append(q)
+                    local.append(index[key])
+                local = np.array(local)
+                tri = local[f]
+                if sx * sy * sz < 0:
+                    tri = tri[:, [0, 2, 1]]
+                faces.extend(tri.tolist())
+    return np.array(verts), np.array(faces), np.array(normals)
+
+
+def check_synthetic(R, part_builder):
+    import lnsurf_cad
+
+    desc = cone_description()
+    shell = part_builder.shell_from_description(desc)
+    worst = 0.0
+    for face in shell.Faces:
+        for u, v in ((0.3, 0.2), (0.7, 0.6), (0.5, 0.9)):
+            p = face.Surface.value(u, v)
+            r = np.hypot(p.x, p.y)
+            worst = max(worst, abs(r - 2.0 * (1 - p.z / 3.0)))
+    R["cone"] = {"valid": shell.isValid(), "faces": len(shell.Faces),
+                 "degenerated_edges": sum(e.Degenerated for e in shell.Edges),
+                 "edge_uses": C.shared_edge_stats(shell), "radius_error": worst,
+                 "area": shell.Area, "area_exact": float(np.pi * 2.0 * np.hypot(2.0, 3.0))}
+    area_error = abs(shell.Area - R.data["cone"]["area_exact"])
+    if not shell.isValid() or worst > 1e-12 or area_error > 1e-6:
+        R.fail(f"cone (rational, degenerate edges) wrong: {R.data['cone']}")
+    v, f, n = closed_ellipsoid(4)
+    surf = lnsurf_cad.interpolate(lnsurf_cad.Mesh.from_arrays(v, f, n))
+    d = surf.to_shell_description("closed")
+    solid = part_builder.shape_from_description(d)
+    vol = 4 / 3 * np.pi * np.prod(C.AXES)
+    R["closed"] = {"type": solid.ShapeType, "valid": solid.isValid(), "faces": len(solid.Faces),
+                   "volume": solid.Volume, "ellipsoid_volume": vol,
+                   "g1_angle_shape": C.g1_angle(solid, 3)[0]}
+    if solid.ShapeType != "Solid" or not solid.isValid() or abs(solid.Volume - vol) > 0.01 * vol:
+        R.fail(f"closed mesh: solid wrong {R.data['closed']}")
+
+
+def check_placement(R, features, doc):
+    sv, sf = C.icosphere(1)
+    m = C.mesh_feature(doc, 10 * sv, sf, name="MovedMesh")
+    local = C.mesh_points(m)
+    pl = FreeCAD.Placement(FreeCAD.Vector(30, 0, 0), FreeCAD.Rotation(FreeCAD.Vector(0, 0, 1), 30))
+    m.Placement = pl
+    s = features.makeLNSurface(mesh=m, doc=doc, name="FromMovedMesh")
+    moved = np.array([tuple(pl.multVec(FreeCAD.Vector(*p))) for p in local.tolist()])
+    err = C.interpolation_error(s.Shape, moved)
+    R["placement"] = {"interpolation_moved": err, "valid": s.isValid()}
+    if err > 1e-9 or not s.isValid():
+        R.fail(f"mesh placement not applied: {R.data['placement']}")
+    doc.removeObject(s.Name)
+    doc.removeObject(m.Name)
+
+
+def check_performance(R, part_builder):
+    import lnsurf_cad
+
+    v, f, n = C.ellipsoid_octant(41)
+    t = time.time()
+    surf = lnsurf_cad.interpolate(lnsurf_cad.Mesh.from_arrays(v, f, n))
+    t_interp = time.time() - t
+    d = surf.to_shell_description("big")
+    t = time.time()
+    shell = part_builder.shell_from_description(d)
+    t_build = time.time() - t
+    t = time.time()
+    ok = shell.isValid()
+    t_check = time.time() - t
+    R["performance"] = {"faces": d.n_faces, "interpolate_s": t_interp, "build_s": t_build,
+                        "isValid_s": t_check, "valid": ok}
+    if not ok or t_build > 10:
+        R.fail(f"5000-face build: {R.data['performance']}")
+
+
+def main(R):
+    global OFFSET_AVAILABLE
+    import freecad.lnsurf_workbench as wb
+
+    R["freecad_version"] = ".".join(FreeCAD.Version()[:3])
+    R["user_app_data"] = FreeCAD.getUserAppDataDir()
+    R["workbench_file"] = os.path.realpath(wb.__file__)
+    import lnsurf_cad
+
+    R["lnsurf_cad_file"] = os.path.realpath(lnsurf_cad.__file__)
+    OFFSET_AVAILABLE = importlib.util.find_spec("lnsurf_cad.ln.offset") is not None
+    from freecad.lnsurf_workbench import export, features, part_builder
+
+    v, f, n = C.ellipsoid_octant(10)
+    obj_path = os.path.join(TMP, "octant.obj")
+    C.write_obj(obj_path, v, f, n)
+    doc = FreeCAD.newDocument("LNTest")
+    mesh = C.mesh_feature(doc, v, f)
+    doc.recompute()
+    R.step("from_file")
+    from_file = features.makeLNSurface(source_file=obj_path, doc=doc, name="FromFile")
+    R.step("check_base")
+    check_base(R, "from_file", from_file, v)
+    # the same mesh as a Mesh object: normals estimated -> folded elements (an error of
+    # the library: one message, invalid feature), then built anyway with AllowFolds
+    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_BEGIN\n")
+    R.step("from_mesh")
+    from_mesh = features.makeLNSurface(mesh=mesh, doc=doc, name="FromMesh")
+    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_END\n")
+    R["folded_case"] = {"state": list(from_mesh.State), "Status": from_mesh.Status,
+                        "shape_null": from_mesh.Shape.isNull()}
+    if from_mesh.isValid() or not from_mesh.Shape.isNull() or "not regular" not in from_mesh.Status:
+        R.fail(f"estimated normals: expected a folded-element error, got {R.data['folded_case']}")
+    from_mesh.AllowFolds = True
+    doc.recompute()
+    # folded elements flip the normal: G1 is not measured there; FreeCAD meshes store
+    # single-precision points, which are what is interpolated
+    R.step("check_base")
+    check_base(R, "from_mesh_allow_folds", from_mesh, C.mesh_points(mesh), g1_tol=None)
+    if from_file.NormalsSource != "File" or from_mesh.NormalsSource != "Estimated":
+        R.fail("NormalsSource defaults")
+    sv, sf = C.icosphere(1)
+    sphere = C.mesh_feature(doc, 10 * sv, sf, name="SphereMesh")
+    R.step("from_sphere")
+    from_sphere = features.makeLNSurface(mesh=sphere, doc=doc, name="FromSphereMesh")
+    R.step("check_base")
+    check_base(R, "from_sphere_mesh", from_sphere, C.mesh_points(sphere))
+    mp = C.mesh_points(sphere)
+    R["mesh_point_rounding"] = float(max(np.abs(mp - p).sum(axis=1).min() for p in 10 * sv))
+    R.step("check_part_api")
+    check_part_api(R, features, from_file)
+    R.step("check_placement")
+    check_placement(R, features, doc)
+    R.step("check_offsets")
+    offsets = check_offsets(R, features, from_file, v)
+    R.step("check_linnor")
+    check_linnor(R, features, doc, obj_path, v)
+    R.step("check_error")
+    check_error(R, features, doc)
+    names = [from_file.Name, from_mesh.Name, from_sphere.Name] + [o.Name for o in offsets]
+    export_names = [from_file.Name] + ([o.Name for o in offsets] if OFFSET_AVAILABLE
+                                       else [from_sphere.Name])
+    R.step("check_save_reopen")
+    doc2 = check_save_reopen(R, features, doc, names)
+    objs = [doc2.getObject(n) for n in export_names]
+    R.step("check_export")
+    check_export(R, export, objs)
+    R.step("check_synthetic")
+    check_synthetic(R, part_builder)
+    R.step("check_performance")
+    check_performance(R, part_builder)
+
+
+C.Results().run(main)

@@ -1,0 +1,283 @@
+"""The FreeCAD workbench (workbench/) in a real FreeCAD, headless and with the GUI.
+
+Each test links the repository's ``workbench`` folder into the Mod folder of a temporary
+HOME (so nothing depends on the developer's FreeCAD set-up), starts FreeCAD as a
+subprocess — ``freecadcmd`` for the headless checks, ``freecad`` under ``xvfb-run`` for
+the GUI — running a script of ``tests/freecad/`` that writes a JSON report, and checks
+the report here.  FreeCAD runs its own Python (/usr/bin/python3 on Debian) with its own
+numpy/scipy; the workbench finds ``lnsurf_cad`` in this checkout by itself.
+
+Artifacts (logs, screenshot) go to ``tests/artifacts/``; with LNSURF_UPDATE_SCREENSHOT=1
+the GUI screenshot is also copied to ``workbench/docs/screenshot.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPTS = REPO / "tests" / "freecad"
+ARTIFACTS = REPO / "tests" / "artifacts"
+FREECADCMD = shutil.which("freecadcmd") or shutil.which("FreeCADCmd")
+FREECAD = shutil.which("freecad") or shutil.which("FreeCAD")
+XVFB_RUN = shutil.which("xvfb-run")
+# unbuffered output keeps FreeCAD's stdout (messages) and stderr (errors) in order
+STDBUF = [shutil.which("stdbuf"), "-o0", "-e0"] if shutil.which("stdbuf") else []
+
+pytestmark = pytest.mark.skipif(FREECADCMD is None, reason="FreeCAD (freecadcmd) not installed")
+
+
+def _artifacts() -> Path:
+    if not ARTIFACTS.is_dir():
+        ARTIFACTS.mkdir(parents=True)
+        (ARTIFACTS / ".gitignore").write_text("*\n")
+    return ARTIFACTS
+
+
+def _home(tmp: Path, layout: str = "link") -> Path:
+    """A HOME whose FreeCAD Mod folder holds the workbench.
+
+    ``link``: ``Mod/LNSurf -> <repo>/workbench`` (the documented manual install), in the
+    user data folder of FreeCAD 0.20 on Debian (~/.local/share/FreeCAD/Mod) and in the
+    legacy ~/.FreeCAD/Mod.  ``clone``: what the Addon Manager makes of a repository with a
+    ``package.xml`` at its root pointing to the ``workbench`` subdirectory.
+    """
+    home = tmp / "home"
+    mods = [home / ".local" / "share" / "FreeCAD" / "Mod", home / ".FreeCAD" / "Mod"]
+    for mod in mods:
+        mod.mkdir(parents=True, exist_ok=True)
+    if layout == "link":
+        for mod in mods:
+            (mod / "LNSurf").symlink_to(REPO / "workbench", target_is_directory=True)
+    else:
+        clone = mods[0] / "lnsurf-cad"
+        clone.mkdir()
+        (clone / "workbench").symlink_to(REPO / "workbench", target_is_directory=True)
+        xml = (REPO / "workbench" / "package.xml").read_text()
+        xml = xml.replace("<subdirectory>./</subdirectory>",
+                          "<subdirectory>workbench</subdirectory>")
+        (clone / "package.xml").write_text(xml)
+    return home
+
+
+def _env(home: Path, work: Path, result: Path, **extra) -> dict:
+    # FreeCAD's Python must not see the test runner's interpreter settings
+    drop = ("PYTHON", "VIRTUAL_ENV", "PYENV", "CONDA", "XDG_", "DISPLAY", "WAYLAND")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(drop)}
+    env.update(
+        HOME=str(home),
+        XDG_CONFIG_HOME=str(home / ".config"),
+        XDG_DATA_HOME=str(home / ".local" / "share"),
+        XDG_CACHE_HOME=str(home / ".cache"),
+        LNSURF_TMP=str(work),
+        LNSURF_RESULT=str(result),
+        QTWEBENGINE_DISABLE_SANDBOX="1",
+        LC_ALL="C.UTF-8",
+    )
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+def _run(cmd, env, timeout, log_name) -> tuple[dict, str]:
+    try:
+        proc = subprocess.run(STDBUF + list(cmd), env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, timeout=timeout, check=False)
+        out = proc.stdout.decode("utf-8", "replace")
+        code = proc.returncode
+    except subprocess.TimeoutExpired as exc:
+        out = (exc.stdout or b"").decode("utf-8", "replace") + "\n[timeout]"
+        code = None
+    # progress bars of freecadcmd use \r; keep the log readable
+    log = "\n".join(line.rsplit("\r", 1)[-1] for line in out.splitlines())
+    (_artifacts() / log_name).write_text(log)
+    result = Path(env["LNSURF_RESULT"])
+    report = json.loads(result.read_text()) if result.exists() else {}
+    if code is None or not report:
+        pytest.fail(f"FreeCAD run failed (exit {code}); log tests/artifacts/{log_name}:\n"
+                    + log[-4000:])
+    return report, log
+
+
+@pytest.fixture(scope="module")
+def headless(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fc_headless")
+    home, work = _home(tmp), tmp / "work"
+    work.mkdir()
+    env = _env(home, work, tmp / "result.json", LNSURF_WATCHDOG=170)
+    report, log = _run([FREECADCMD, str(SCRIPTS / "headless_check.py")], env, 180,
+                       "freecad_headless.log")
+    (_artifacts() / "freecad_headless.json").write_text(json.dumps(report, indent=1))
+    return report, log
+
+
+def test_headless_runs_clean(headless):
+    report, log = headless
+    assert report["errors"] == []
+    assert "Traceback" not in log
+    assert report["freecad_version"].startswith("0.")
+
+
+def test_workbench_found_through_mod_folder(headless):
+    report, _ = headless
+    # loaded by FreeCAD from Mod/LNSurf (a symlink), lnsurf_cad from this checkout
+    assert report["workbench_file"] == str(REPO / "workbench" / "freecad" / "lnsurf_workbench"
+                                           / "__init__.py")
+    assert report["lnsurf_cad_file"] == str(REPO / "lnsurf_cad" / "__init__.py")
+
+
+def test_base_surface_exact_on_shape(headless):
+    report, _ = headless
+    for key in ("from_file", "from_sphere_mesh"):
+        base = report[key]
+        assert base["valid_object"] and base["shape_valid"], key
+        assert base["faces"] == base["Faces"] == 3 * base["Elements"]
+        assert base["interpolation_distToShape"] <= 1e-9
+        assert base["g1_angle_shape"] <= 1e-8
+        assert base["MaxG1Angle"] <= 1e-8 and base["InterpolationError"] <= 1e-12
+        assert set(base["edge_uses"]) <= {"1", "2"}  # shared edges, no sewing
+    assert report["from_file"]["shape_type"] == "Shell"
+    assert report["from_file"]["edge_uses"]["1"] == 30  # the octant's 3 × 10 border edges
+    assert report["from_sphere_mesh"]["shape_type"] == "Solid"  # closed mesh
+    assert report["part_api_crosscheck"]["max_pole_difference"] == 0.0
+    assert report["placement"]["interpolation_moved"] <= 1e-9
+
+
+def test_library_errors_are_one_line_and_invalid(headless):
+    report, log = headless
+    for key in ("folded_case", "error_case"):
+        case = report[key]
+        assert "Invalid" in case["state"] and case["shape_null"], key
+        assert case["Status"].startswith("error: ")
+    assert "out of range" in report["error_case"]["status_string"]
+    # the report view shows exactly the one line of each error, no traceback
+    blocks = log.split("LNSURF_EXPECTED_ERROR_BEGIN")[1:]
+    assert len(blocks) == (3 if report["linnor"]["available"] else 2)
+    for block in blocks:
+        block = block.split("LNSURF_EXPECTED_ERROR_END")[0]
+        lines = [ln for ln in block.splitlines() if ln.strip() and "Recompute" not in ln
+                 and not ln.strip().startswith(("(", "LNSURF_"))]
+        assert len(lines) == 1 and ": " in lines[0], lines
+    folded = report["from_mesh_allow_folds"]
+    assert folded["shape_valid"] and "not regular (AllowFolds)" in folded["Status"]
+
+
+def test_offsets(headless):
+    report, _ = headless
+    off = report["offset"]
+    if not off["available"]:
+        pytest.skip("lnsurf_cad.ln.offset not available: offset features report an error")
+    for key in ("Offset05", "OffsetM025"):
+        item = off[key]
+        assert item["valid"] and item["shape_valid"], key
+        assert item["faces"] == 2 * report["from_file"]["faces"]
+        assert item["distance_error"] <= 1e-9 and item["distance_points"] >= 50
+        assert item["SelfIntersections"] == 0 and item["ForwardError"] <= 1e-12
+        assert item["degenerated_edges"] > 0
+    assert off["Offset05"]["g1_angle_shape"] <= 1e-8
+    assert off["changed_valid"] and off["changed_distance_error"] <= 1e-9
+
+
+def test_linnor_method(headless):
+    info = headless[0]["linnor"]
+    if not info["available"]:
+        pytest.skip("lnsurf_cad has no LINNOR method")
+    assert info["valid"] and info["shape_valid"] and info["interpolation_distToShape"] <= 1e-9
+    assert "Invalid" in info["offset_state"] and "Method 'ln'" in info["offset_status"]
+
+
+def test_save_reopen_recompute(headless):
+    report, _ = headless
+    info = report["save_reopen"]
+    assert info["faces_restored"] == info["faces_before"] == info["faces_after_recompute"]
+    assert all(info["valid_after_recompute"].values())
+    assert all(info["offsets_alone_valid"].values())
+    assert set(info["proxies"].values()) <= {"LNSurface", "LNOffset"}
+    assert max(report["proxy_state_lengths"]) <= 200  # small dicts, no arrays
+
+
+def test_step_export(headless):
+    report, _ = headless
+    exp = report["export"]
+    assert exp["faces_read"] == exp["faces_written"] and exp["read_valid"]
+    assert all(exp["names_in_file"].values())
+    assert sorted(exp["inserted"]) == sorted(exp["names_in_file"])
+    assert exp["inserted_valid"]
+    assert exp["missing_dir"].startswith("InputError") and exp["leftover_temp_files"] == []
+
+
+def test_rational_degenerate_and_solid(headless):
+    report, _ = headless
+    cone = report["cone"]
+    assert cone["valid"] and cone["degenerated_edges"] == 4 and cone["radius_error"] <= 1e-12
+    closed = report["closed"]
+    assert closed["type"] == "Solid" and closed["valid"] and closed["g1_angle_shape"] <= 1e-8
+
+
+def test_5000_faces_in_seconds(headless):
+    perf = headless[0]["performance"]
+    assert perf["faces"] >= 5000 and perf["valid"]
+    assert perf["build_s"] < 10
+
+
+def test_addon_manager_layout(tmp_path):
+    """A clone of the repository in Mod with package.xml at its root (subdirectory
+    ``workbench``) loads too — what the Addon Manager would install."""
+    home, work = _home(tmp_path, "clone"), tmp_path / "work"
+    work.mkdir()
+    script = tmp_path / "probe.py"
+    script.write_text(
+        "import json, os, FreeCAD\n"
+        "import freecad.lnsurf_workbench as wb\n"
+        "from freecad.lnsurf_workbench import features\n"
+        "json.dump({'errors': [], 'file': os.path.realpath(wb.__file__)},"
+        " open(os.environ['LNSURF_RESULT'], 'w'))\n"
+        "os._exit(0)\n"
+    )
+    report, log = _run([FREECADCMD, str(script)], _env(home, work, tmp_path / "r.json"), 60,
+                       "freecad_addon_layout.log")
+    assert report["file"].startswith(str(REPO / "workbench"))
+    assert "Traceback" not in log
+
+
+@pytest.mark.skipif(FREECAD is None or XVFB_RUN is None, reason="needs freecad and xvfb-run")
+def test_gui(tmp_path):
+    home, work = _home(tmp_path), tmp_path / "work"
+    work.mkdir()
+    shot = _artifacts() / "freecad_gui_screenshot.png"
+    if shot.exists():
+        shot.unlink()
+    env = _env(home, work, tmp_path / "result.json", LNSURF_SCREENSHOT=shot,
+               LNSURF_WATCHDOG=200)
+    cmd = [XVFB_RUN, "-a", "-s", "-screen 0 1280x1024x24", FREECAD,
+           str(SCRIPTS / "gui_check.py")]
+    report, log = _run(cmd, env, 240, "freecad_gui.log")
+    (_artifacts() / "freecad_gui.json").write_text(json.dumps(report, indent=1))
+    report_view = work / "report_view.txt"
+    if report_view.exists():
+        shutil.copy(report_view, _artifacts() / "freecad_gui_report_view.txt")
+    assert report["errors"] == []
+    assert "Traceback" not in log and not report["report_has_traceback"]
+    commands = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_ExportSTEP"]
+    assert report["toolbar_items"] == commands
+    assert len(report["qt_toolbar_actions"]) == 3 and report["qt_toolbar_visible"]
+    assert len(report["menu_actions"]) == 3
+    assert all(report["icons_exist"].values()) and all(report["tooltips"].values())
+    assert not any(report["commands_without_document"].values())
+    assert report["no_selection"] == dict(zip(commands, [True, False, False], strict=True))
+    assert report["mesh_selected"] == dict(zip(commands, [True, False, False], strict=True))
+    assert report["surface_selected"] == dict(zip(commands, [True, True, True], strict=True))
+    assert report["interpolate_made"][0][1] and report["offset_made"][0][1]
+    assert report["offset_made"][0][3] == 1.0  # created at once with the default distance
+    assert len(report["export"]["names"]) == 2
+    assert len(report["report_lines_with_broken"]) == 1
+    assert shot.exists() and shot.stat().st_size > 10000
+    if os.environ.get("LNSURF_UPDATE_SCREENSHOT") == "1":
+        target = REPO / "workbench" / "docs" / "screenshot.png"
+        target.parent.mkdir(exist_ok=True)
+        shutil.copy(shot, target)

@@ -1,0 +1,161 @@
+"""GUI commands of the LN Surfaces workbench (thin: each calls a make/export function).
+
+* ``LNSurf_Interpolate`` — selected Mesh objects → one LN surface feature each (normals
+  estimated); with no mesh selected, asks for an OBJ/PLY/STL file (normals from the file).
+* ``LNSurf_Offset`` — selected LN surfaces → one exact offset feature each, at once, with
+  the default distance (edit ``Distance`` in the property view and recompute).
+* ``LNSurf_ExportSTEP`` — selected LN surfaces / offsets → one STEP file (file dialog),
+  bodies named by their Labels; :func:`.export.export_step` does the same without dialog.
+"""
+
+from __future__ import annotations
+
+import FreeCAD
+import FreeCADGui
+
+from lnsurf_cad.errors import LNSurfError
+
+from . import export, features, icon
+
+COMMANDS = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_ExportSTEP"]
+
+
+def _selection():
+    return FreeCADGui.Selection.getSelection() if FreeCAD.ActiveDocument else []
+
+
+def _meshes():
+    return [o for o in _selection() if o.isDerivedFrom("Mesh::Feature")]
+
+
+def _surfaces():
+    return [o for o in _selection() if features.is_ln_surface(o)]
+
+
+def _exportables():
+    return [
+        o for o in _selection()
+        if (features.is_ln_surface(o) or features.is_ln_offset(o)) and export.exportable(o)
+    ]
+
+
+def _report(exc: Exception) -> None:
+    FreeCAD.Console.PrintError(f"LN Surfaces: {exc}\n")
+
+
+def _main_window():
+    return FreeCADGui.getMainWindow()
+
+
+class _Command:
+    name = ""
+    pixmap = ""
+    menu = ""
+    tooltip = ""
+
+    def GetResources(self):
+        return {"Pixmap": icon(self.pixmap), "MenuText": self.menu, "ToolTip": self.tooltip}
+
+
+class InterpolateCommand(_Command):
+    name = "LNSurf_Interpolate"
+    pixmap = "LNSurf_Interpolate.svg"
+    menu = "Interpolate mesh"
+    tooltip = (
+        "LN surface through the selected mesh: an exact G1 spline surface of trimmed "
+        "B-spline faces that interpolates the vertices and their normals.\n"
+        "Select Mesh objects (normals are estimated), or select nothing to choose an "
+        "OBJ/PLY/STL file whose vertex normals are used."
+    )
+
+    def IsActive(self):
+        return FreeCAD.ActiveDocument is not None
+
+    def Activated(self):
+        doc = FreeCAD.ActiveDocument
+        meshes = _meshes()
+        files = []
+        if not meshes:
+            from PySide import QtGui
+
+            path, _ = QtGui.QFileDialog.getOpenFileName(
+                _main_window(), "Mesh with vertex normals", "",
+                "Meshes (*.obj *.ply *.stl);;All files (*)",
+            )
+            if not path:
+                return
+            files = [path]
+        doc.openTransaction("LN surface")
+        try:
+            for m in meshes:
+                features.makeLNSurface(mesh=m, doc=doc, recompute=False)
+            for p in files:
+                features.makeLNSurface(source_file=p, doc=doc, recompute=False)
+        except LNSurfError as exc:
+            _report(exc)
+        finally:
+            doc.commitTransaction()
+        doc.recompute()
+
+
+class OffsetCommand(_Command):
+    name = "LNSurf_Offset"
+    pixmap = "LNSurf_Offset.svg"
+    menu = "Exact offset"
+    tooltip = (
+        "Exact (rational) offset of the selected LN surfaces, created at once at "
+        f"{features.DEFAULT_OFFSET:g} mm along the normals; change Distance in the "
+        "property view and recompute. Several offsets of one surface are fine."
+    )
+
+    def IsActive(self):
+        return bool(_surfaces())
+
+    def Activated(self):
+        doc = FreeCAD.ActiveDocument
+        doc.openTransaction("LN offset")
+        try:
+            for s in _surfaces():
+                features.makeLNOffset(s, doc=doc, recompute=False)
+        except LNSurfError as exc:
+            _report(exc)
+        finally:
+            doc.commitTransaction()
+        doc.recompute()
+
+
+class ExportStepCommand(_Command):
+    name = "LNSurf_ExportSTEP"
+    pixmap = "LNSurf_ExportSTEP.svg"
+    menu = "Export STEP for milling"
+    tooltip = (
+        "Write the selected LN surfaces and offsets to one STEP file, each body named "
+        "by its label."
+    )
+
+    def IsActive(self):
+        return bool(_exportables())
+
+    def Activated(self):
+        objs = _exportables()
+        from PySide import QtGui
+
+        doc = FreeCAD.ActiveDocument
+        start = (doc.FileName.rsplit(".", 1)[0] + ".step") if doc.FileName else ""
+        path, _ = QtGui.QFileDialog.getSaveFileName(
+            _main_window(), "Export STEP for milling", start, "STEP (*.step *.stp)"
+        )
+        if not path:
+            return
+        try:
+            export.export_step(objs, path)
+        except LNSurfError as exc:
+            _report(exc)
+
+
+def register() -> None:
+    for cls in (InterpolateCommand, OffsetCommand, ExportStepCommand):
+        FreeCADGui.addCommand(cls.name, cls())
+
+
+register()
