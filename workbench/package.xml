@@ -3,7 +3,7 @@
   <name>LN Surfaces</name>
   <description>Exact CAD surfaces from meshes with vertex normals: G1 LN spline surfaces (Jüttler–Sampoli) as trimmed B-spline faces, their exact rational offsets, and STEP export for milling.</description>
   <version>0.1.0</version>
-  <date>2025-01-01</date>
+  <date>2026-12-14</date>
   <maintainer email="">lnsurf-cad developers</maintainer>
   <license>LGPL-2.1-or-later</license>
   <icon>freecad/lnsurf_workbench/resources/icons/LNSurf_Workbench.svg</icon>
