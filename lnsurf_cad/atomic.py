@@ -33,6 +33,9 @@ def atomic_output(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
     fd, tmp = tempfile.mkstemp(prefix=".lnsurf-", suffix=suffix or os.path.splitext(path)[1],
                                dir=folder)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
     try:
         yield tmp
         if not os.path.exists(tmp) or os.path.getsize(tmp) == 0:

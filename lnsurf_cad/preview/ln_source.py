@@ -8,7 +8,7 @@ the LN normal field on a correct surface, and shows any kink of a perturbed one)
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -19,41 +19,43 @@ FLAGGED_STATUS = 3  # FOLDED and worse (lnsurf_cad.ln.surface)
 
 BASE_BUDGET = 300_000  # small triangles of the base surface
 OFFSET_BUDGET = 120_000  # small triangles per offset
-MAX_RES = 8
+MIN_RES = 6  # intervals per sub-patch side on small models
+MAX_RES = 32
+STEP_DEGREES = 1.5  # normal turn per small triangle aimed at
 MAX_POINTS = 4000  # input points marked (every k-th beyond this)
 
 
-@lru_cache(maxsize=None)
-def _uv_derivative_coeffs():
-    """Matrices (N_{n-k}, 15) giving the Bézier coefficients of x_u, x_v, x_uu, x_uv, x_vv
-    of a quartic in (u, v) = (s, t), r = 1 - u - v."""
-    _, D2_4, D3_4 = derivative_matrices(4)
-    _, D2_3, D3_3 = derivative_matrices(3)
-    Du4, Dv4 = D3_4, -D2_4  # x_3 = ∂s - ∂r = x_u ; x_2 = ∂r - ∂t = -x_v
-    Du3, Dv3 = D3_3, -D2_3
-    return Du4, Dv4, Du3 @ Du4, Du3 @ Dv4, Dv3 @ Dv4
+@cache
+def _uv_derivative_coeffs(n: int = 4):
+    """Matrices (N_{n-k}, N_n) giving the Bézier coefficients of x_u, x_v, x_uu, x_uv, x_vv
+    of a degree-n triangular patch in (u, v) = (s, t), r = 1 - u - v."""
+    _, D2_n, D3_n = derivative_matrices(n)
+    _, D2_m, D3_m = derivative_matrices(n - 1)
+    Du, Dv = D3_n, -D2_n  # x_3 = ∂s - ∂r = x_u ; x_2 = ∂r - ∂t = -x_v
+    Du1, Dv1 = D3_m, -D2_m
+    return Du, Dv, Du1 @ Du, Du1 @ Dv, Dv1 @ Dv
 
 
-def _bases(rst: np.ndarray):
-    """Evaluation matrices (..., 15) of x, x_u, x_v, x_uu, x_uv, x_vv at ``rst`` (..., 3)."""
-    Du, Dv, Duu, Duv, Dvv = _uv_derivative_coeffs()
-    B4, B3, B2 = tri_basis(4, rst), tri_basis(3, rst), tri_basis(2, rst)
-    return B4, B3 @ Du, B3 @ Dv, B2 @ Duu, B2 @ Duv, B2 @ Dvv
+def _bases(rst: np.ndarray, n: int = 4):
+    """Evaluation matrices (..., N_n) of x, x_u, x_v, x_uu, x_uv, x_vv at ``rst`` (..., 3)."""
+    Du, Dv, Duu, Duv, Dvv = _uv_derivative_coeffs(n)
+    B0, B1, B2 = tri_basis(n, rst), tri_basis(n - 1, rst), tri_basis(n - 2, rst)
+    return B0, B1 @ Du, B1 @ Dv, B2 @ Duu, B2 @ Duv, B2 @ Dvv
 
 
-def differential(patches: np.ndarray, rst: np.ndarray):
-    """Points and derivatives of quartic triangular patches.
+def differential(patches: np.ndarray, rst: np.ndarray, degree: int = 4):
+    """Points and derivatives of triangular Bézier patches.
 
     Args:
-        patches: (P, 15, 3) control points.
+        patches: (P, N, 3) control points of degree ``degree`` (N = 15 for quartics).
         rst: (M, 3) shared barycentric parameters, or (P, M, 3) per patch.
 
     Returns:
-        x, x_u, x_v, x_uu, x_uv, x_vv, each (P, M, 3).
+        x, x_u, x_v, x_uu, x_uv, x_vv, each (P, M, 3), in (u, v) = (s, t).
     """
     rst = np.asarray(rst, dtype=float)
     out = []
-    for B in _bases(rst):
+    for B in _bases(rst, degree):
         if B.ndim == 2:
             out.append(np.einsum("mn,pnd->pmd", B, patches))
         else:
@@ -87,6 +89,15 @@ def curvature(xu, xv, xuu, xuv, xvv):
 def _resolution(n_patches: int, budget: int, n_max: int = MAX_RES) -> int:
     n = int(np.sqrt(budget / max(n_patches, 1)))
     return int(np.clip(n, 1, n_max))
+
+
+def normal_spread(surface) -> float:
+    """Largest angle (degrees) between the vertex normals of a sub-patch (95th percentile
+    over the sub-patches): how much the normal turns across one sub-patch."""
+    pn = surface.patch_normals / np.linalg.norm(surface.patch_normals, axis=-1, keepdims=True)
+    c = np.stack([np.sum(pn[:, :, a] * pn[:, :, b], axis=-1) for a, b in ((0, 1), (1, 2), (2, 0))])
+    ang = np.degrees(np.arccos(np.clip(c, -1.0, 1.0))).max(axis=0)
+    return float(np.percentile(ang, 95)) if ang.size else 0.0
 
 
 def _offset_items(offsets):
@@ -149,7 +160,8 @@ def patch_adjacency(surface) -> np.ndarray:
     """(K, 2) pairs of sub-patch ids (3·element + l) that share an edge."""
     T = surface.n_elements
     t = np.arange(T)
-    inner = np.concatenate([np.stack([3 * t + a, 3 * t + b], 1) for a, b in ((0, 1), (1, 2), (2, 0))])
+    pairs = ((0, 1), (1, 2), (2, 0))
+    inner = np.concatenate([np.stack([3 * t + a, 3 * t + b], 1) for a, b in pairs])
     ef, _ = _boundary_edges(surface)
     e = np.nonzero(ef[:, 1] >= 0)[0]
     ids = []
@@ -174,15 +186,19 @@ def scene_from_surface(surface, mesh=None, offsets=(), title: str = "",
             is chosen to stay below; the image says so when it is coarse).
     """
     T = surface.n_elements
-    n = _resolution(3 * T, base_budget)
+    # the normals are interpolated linearly inside each small triangle: keep the normal's
+    # turn per small triangle near STEP_DEGREES (the stripes are sensitive to it), within
+    # the triangle budget
+    want = int(np.clip(np.ceil(normal_spread(surface) / STEP_DEGREES), MIN_RES, MAX_RES))
+    n = min(want, _resolution(3 * T, base_budget, MAX_RES))
     notes = [f"{T} elements, {3 * T} sub-patches sampled on {n}x{n} grids, "
              "normals and curvature exact from the Bezier derivatives"]
-    if n < 3:
+    if n < min(want, 3):
         notes.append(f"subsampled: only {n} intervals per sub-patch side (large model)")
     base = base_layer(surface, n)
     layers = []
     items = _offset_items(offsets)
-    n_off = _resolution(6 * T, offset_budget, n_max=6)
+    n_off = _resolution(6 * T, offset_budget, n_max=max(2, min(n // 2, 12)))
     for d, off in items:
         layers.append(offset_layer(off, n_off, f"offset {d:+g}"))
     if items and n_off < 2:
@@ -231,8 +247,20 @@ def _angle(a, b):
     return 2 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
 
 
+def _derivative_normals(patches: np.ndarray, rst: np.ndarray) -> np.ndarray:
+    """x_1 × x_2 / |.| of patches (P, 15, 3) at per-patch parameters (P, M, 3), computed
+    with the very operations of lnsurf_cad.checks.measure_ln (same numbers)."""
+    B3 = tri_basis(3, rst)
+    D1, D2, _ = derivative_matrices(4)
+    x1 = np.einsum("pmn,pnd->pmd", B3, np.einsum("ab,pbd->pad", D1, patches))
+    x2 = np.einsum("pmn,pnd->pmd", B3, np.einsum("ab,pbd->pad", D2, patches))
+    n = np.cross(x1, x2)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
 def edge_normals(surface, samples: int = 9):
-    """Derivative normals on both sides of every shared edge at the same points.
+    """Derivative normals on both sides of every shared edge at the same points (the
+    samples of :func:`lnsurf_cad.checks.measure_ln`).
 
     Returns:
         list of (element_a, element_b, normals_a (K, m, 3), normals_b (K, m, 3)) for the
@@ -252,19 +280,14 @@ def edge_normals(surface, samples: int = 9):
             fwd = surface.face_edge_forward[t, k]
             uu = np.where(fwd[:, None], u[None, :], 1 - u[None, :])
             rst = np.stack([1 - uu, uu, np.zeros_like(uu)], axis=-1)
-            _, xu, xv, *_ = differential(P[t, k], rst)
-            c_ = np.cross(xu, xv)
-            sides.append(c_ / np.linalg.norm(c_, axis=-1, keepdims=True))
+            sides.append(_derivative_normals(P[t, k], rst))
         out.append((ef[e, 0], ef[e, 1], sides[0], sides[1]))
     t = np.arange(T)
     for l in range(3):
-        a = np.stack([0 * u, 1 - u, u], axis=-1)
-        b = np.stack([1 - u, 0 * u, u], axis=-1)
-        na = differential(P[:, l], a)
-        nb = differential(P[:, (l + 1) % 3], b)
-        ca, cb = np.cross(na[1], na[2]), np.cross(nb[1], nb[2])
-        out.append((t, t, ca / np.linalg.norm(ca, axis=-1, keepdims=True),
-                    cb / np.linalg.norm(cb, axis=-1, keepdims=True)))
+        a = np.broadcast_to(np.stack([0 * u, 1 - u, u], axis=-1), (T, len(u), 3))
+        b = np.broadcast_to(np.stack([1 - u, 0 * u, u], axis=-1), (T, len(u), 3))
+        out.append((t, t, _derivative_normals(P[:, l], a),
+                    _derivative_normals(P[:, (l + 1) % 3], b)))
     return out
 
 

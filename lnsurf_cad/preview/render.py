@@ -16,12 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from .raster import Raster, rasterize
-from .scene import Scene, View, phase_jump, stripe_phase
+from .raster import rasterize
+from .scene import Scene, View, stripe_phase, stripe_singular
 
 OFFSET_COLOURS = [(0.95, 0.45, 0.10), (0.15, 0.55, 0.95), (0.25, 0.75, 0.30),
                   (0.75, 0.30, 0.80), (0.85, 0.75, 0.10), (0.10, 0.75, 0.75)]
 EDGE_COLOUR = (0.05, 0.55, 0.95)
+POINT_COLOUR = (1.0, 0.3, 0.3)
+MAX_MARKERS = 1500
 CURVATURE_KINDS = ("gauss", "mean")
 
 
@@ -33,11 +35,10 @@ class Preview:
         png: the image file contents.
         width, height: image size in pixels.
         seconds: time to render (rasterising and composing).
-        stripe_break: image-based stripe-break score — at every patch boundary inside the
-            image, the zebra phase step across the boundary divided by the steps just
-            beside it inside the patches (median per boundary, the largest over the
-            boundaries): about 1 where the stripes run on continuously, large where they
-            jump.
+        stripe_break: image-based stripe-break score: how far the zebra stripes jump at
+            the patch boundaries in the image, in stripe widths (median per boundary, the
+            largest over the boundaries; see :func:`_stripe_break`): near 0 where they run
+            on continuously, a sizeable fraction of a stripe where they break.
         curvature_range: (low, high) of the colour scale.
         notes: what was drawn, subsampled or left out.
         view: the view used.
@@ -54,17 +55,14 @@ class Preview:
 
     def save(self, path) -> None:
         """Write the PNG atomically (temporary file + rename)."""
-        from ..atomic import atomic_output
+        from ._files import write_bytes
 
-        with atomic_output(path) as tmp, open(tmp, "wb") as f:
-            f.write(self.png)
+        write_bytes(path, self.png)
 
 
 def _import_matplotlib():
     try:
-        import matplotlib
-
-        matplotlib.use("Agg", force=False)
+        # the Agg canvas directly: no pyplot, no global backend switch, no display
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:  # pragma: no cover - depends on the installation
@@ -117,50 +115,65 @@ def _downsample(img: np.ndarray, s: int) -> np.ndarray:
     return img[: H * s, : W * s].reshape(H, s, W, s, -1).mean(axis=(1, 3))
 
 
+def _wrap(d):
+    return np.mod(d + 1.0, 2.0) - 1.0
+
+
 def _stripe_break(phase: np.ndarray, patch: np.ndarray, covered: np.ndarray,
                   adjacent: np.ndarray | None, n_patch: int) -> float:
-    """Image-based score: phase step across boundaries / steps beside them (see Preview)."""
+    """Image-based stripe-break score (see :class:`Preview`).
+
+    For every pair of neighbouring pixels (rows and columns) that straddles a boundary
+    between two adjacent patches, with two more pixels of the same patches beyond them,
+    the phase step across the boundary is compared with the linear prediction from the
+    steps beside it: residual = |Δ₁₂ − (Δ₀₁ + Δ₂₃)/2| in stripe widths (phase differences
+    taken modulo the pattern period).  Where the stripes run on, the residual is a few
+    thousandths; a kink shifts them by a fraction of a stripe.  The score is the median
+    residual of each boundary (at least 4 pixel pairs), the largest over the boundaries.
+    Pairs where the stripes are too dense to resolve (> 1/4 stripe per pixel) are skipped,
+    and so are the pixels near the zebra mapping's own poles (``covered`` excludes them).
+    """
     if adjacent is not None and len(adjacent):
         a = np.minimum(adjacent[:, 0], adjacent[:, 1]).astype(np.int64)
         b = np.maximum(adjacent[:, 0], adjacent[:, 1]).astype(np.int64)
         adj_keys = np.unique(a * n_patch + b)
     else:
         adj_keys = None
-    ratios, keys = [], []
+    res, keys = [], []
     for axis in (0, 1):
         ph = np.moveaxis(phase, axis, -1)
         pa = np.moveaxis(patch, axis, -1)
         cv = np.moveaxis(covered, axis, -1)
-        if ph.shape[-1] < 4:
+        L = ph.shape[-1]
+        if L < 4:
             continue
-        # pairs (i, i+1) crossing a boundary, with same-patch pairs (i-1, i), (i+1, i+2)
-        c0, c1, c2, c3 = (cv[..., k:ph.shape[-1] - 3 + k] for k in range(4))
-        p0, p1, p2, p3 = (pa[..., k:ph.shape[-1] - 3 + k] for k in range(4))
-        f0, f1, f2, f3 = (ph[..., k:ph.shape[-1] - 3 + k] for k in range(4))
+        c0, c1, c2, c3 = (cv[..., k:L - 3 + k] for k in range(4))
+        p0, p1, p2, p3 = (pa[..., k:L - 3 + k] for k in range(4))
         ok = c0 & c1 & c2 & c3 & (p1 != p2) & (p0 == p1) & (p2 == p3)
         if not ok.any():
             continue
-        step = phase_jump(f1[ok], f2[ok])
-        beside = np.maximum(phase_jump(f0[ok], f1[ok]), phase_jump(f2[ok], f3[ok]))
+        f0, f1, f2, f3 = (ph[..., k:L - 3 + k][ok] for k in range(4))
+        d01, d12, d23 = _wrap(f1 - f0), _wrap(f2 - f1), _wrap(f3 - f2)
+        r = np.abs(_wrap(d12 - 0.5 * (d01 + d23)))
+        fine = (np.abs(d01) < 0.25) & (np.abs(d23) < 0.25)
         lo = np.minimum(p1[ok], p2[ok]).astype(np.int64)
         hi = np.maximum(p1[ok], p2[ok]).astype(np.int64)
         key = lo * n_patch + hi
-        if adj_keys is not None:
-            m = np.isin(key, adj_keys)
-            step, beside, key = step[m], beside[m], key[m]
-        ratios.append(step / np.maximum(beside, 2e-3))
-        keys.append(key)
-    if not ratios:
+        m = fine if adj_keys is None else fine & np.isin(key, adj_keys)
+        res.append(r[m])
+        keys.append(key[m])
+    if not res or not sum(len(r) for r in res):
         return float("nan")
-    r = np.concatenate(ratios)
+    r = np.concatenate(res)
     k = np.concatenate(keys)
-    order = np.argsort(k, kind="stable")
+    order = np.lexsort((r, k))
     k, r = k[order], r[order]
-    uniq, start, cnt = np.unique(k, return_index=True, return_counts=True)
-    worst = 0.0
-    for s, c in zip(start[cnt >= 4], cnt[cnt >= 4], strict=True):
-        worst = max(worst, float(np.median(r[s:s + c])))
-    return worst
+    _, start, cnt = np.unique(k, return_index=True, return_counts=True)
+    big = cnt >= 4
+    if not big.any():
+        return float("nan")
+    med = r[start[big] + (cnt[big] - 1) // 2]  # lower median of each boundary
+    return float(med.max())
 
 
 def _curvature_norm(values: np.ndarray, kind: str):
@@ -175,6 +188,34 @@ def _curvature_norm(values: np.ndarray, kind: str):
         pad = max(abs(hi), 1e-12) * 0.05
         lo, hi = lo - pad, hi + pad
     return float(lo), float(hi), "viridis"
+
+
+def _polylines(fr: _Frame, zmin: np.ndarray, curves: np.ndarray, tol: float, ss: int,
+               hidden: bool = False) -> np.ndarray:
+    """One (K, 2) array of panel pixel coordinates for many curves (S, m, 3), NaN rows
+    separating the curves and cutting out the points that are hidden (or, with
+    ``hidden``, those that are visible): one matplotlib path for all of them."""
+    S, m = curves.shape[:2]
+    pts = curves.reshape(-1, 3)
+    vis = _visible(fr, zmin, pts, tol)
+    pix, _ = fr.pixels(pts)
+    pix = pix / ss
+    keep = ~vis if hidden else vis
+    pix[~keep] = np.nan
+    out = np.full((S, m + 1, 2), np.nan)
+    out[:, :m] = pix.reshape(S, m, 2)
+    return out.reshape(-1, 2)
+
+
+def _shaded_zebra(phase, front, lam):
+    """RGB of zebra pixels: white/black stripes, light ones shaded; blue on the back side."""
+    light = (np.floor(phase) % 2) == 0
+    grey = np.where(light, 0.80 + 0.18 * lam, 0.07)
+    rgb = np.repeat(grey[:, None], 3, axis=1)
+    back = ~front
+    if back.any():
+        rgb[back] = np.where(light[back, None], [0.62, 0.70, 0.92], [0.05, 0.08, 0.30])
+    return rgb
 
 
 def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
@@ -194,79 +235,93 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
     """
     if curvature not in CURVATURE_KINDS:
         raise InputError(f"unknown curvature {curvature!r} (use gauss or mean)")
+    if int(stripes) < 1:
+        raise InputError(f"stripes must be a positive integer, got {stripes}")
     Figure, FigureCanvasAgg = _import_matplotlib()
-    t0 = time.perf_counter()
-    view = view or View.auto(scene.base)
-    ss = max(int(supersample), 1)
-    W, H = int(width), int(height)
-    pw, ph = int(W * 0.445), int(H * 0.80)
-    rw, rh = pw * ss, ph * ss
-    base = scene.base
-    all_pts = np.concatenate([base.points] + [o.points for o in scene.offsets])
-    frame = _Frame(view, all_pts[np.all(np.isfinite(all_pts), axis=1)], rw, rh)
-    notes = list(scene.notes)
-
-    xy, z = frame.pixels(base.points)
-    rb = rasterize(xy, z, base.tris, rw, rh)
-    cov = rb.covered
-    n = rb.interpolate(base.normals, base.tris)
-    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
-    phase = stripe_phase(n, view, stripes, zebra)
-    lam = np.abs(n @ view.light())
-    front = (n @ view.eye) >= 0
-
-    # zebra panel
-    light = np.where(np.floor(phase) % 2 == 0, 1.0, 0.0)
-    grey = np.where(light > 0, 0.80 + 0.18 * lam, 0.07)
-    zimg = np.ones((rh, rw, 3))
-    front_rgb = grey[..., None] * np.ones(3)
-    back_rgb = np.where(light[..., None] > 0, [0.62, 0.70, 0.92], [0.05, 0.08, 0.30])
-    rgb = np.where(front[..., None], front_rgb, back_rgb)
-    zimg[cov] = rgb[cov]
-    if (~front & cov).sum() > 0.01 * max(cov.sum(), 1):
-        notes.append("blue-tinted stripes: back side of the surface (normals facing away)")
-    off_legend = []
-    off_rasters: list[tuple[Raster, object]] = []
-    for i, layer in enumerate(scene.offsets):
-        col = np.array(OFFSET_COLOURS[i % len(OFFSET_COLOURS)])
-        oxy, oz = frame.pixels(layer.points)
-        ro = rasterize(oxy, oz, layer.tris, rw, rh)
-        off_rasters.append((ro, layer))
-        oc = ro.covered
-        on = ro.interpolate(layer.normals, layer.tris)
-        on /= np.maximum(np.linalg.norm(on, axis=-1, keepdims=True), 1e-300)
-        shade = (0.55 + 0.45 * np.abs(on @ view.light()))[..., None] * col
-        alpha = np.where(ro.depth > rb.depth, 0.38, 0.16)[..., None]
-        zimg = np.where(oc[..., None], zimg * (1 - alpha) + shade * alpha, zimg)
-        off_legend.append((layer.name, tuple(col)))
-
-    # curvature panel
-    vals = base.gauss if curvature == "gauss" else base.mean
-    if vals is None:
-        vals = np.zeros(len(base.points))
-    vals = np.where(np.isfinite(vals), vals, np.nan)
-    cmin, cmax, cmap_name = _curvature_norm(vals, curvature)
     import matplotlib
-
-    cmap = matplotlib.colormaps[cmap_name]
-    cv = rb.interpolate(np.nan_to_num(vals), base.tris)
-    t = np.clip((cv - cmin) / (cmax - cmin), 0, 1)
-    col = cmap(t)[..., :3] * (0.62 + 0.38 * lam)[..., None]
-    cimg = np.ones((rh, rw, 3))
-    cimg[cov] = col[cov]
-
-    patch = np.where(cov, base.patch[np.maximum(rb.tri, 0)], -1)
-    npatch = int(base.patch.max()) + 1 if len(base.patch) else 1
-    score = _stripe_break(phase, patch, cov, scene.adjacent, npatch)
-
-    zimg, cimg = _downsample(zimg, ss), _downsample(cimg, ss)
-
-    # ------------------------------------------------------------- matplotlib part
-    from matplotlib.collections import LineCollection
+    from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
+    t0 = time.perf_counter()
+    base = scene.base
+    view = view or View.auto(base)
+    ss = max(int(supersample), 1)
+    W, H = int(width), int(height)
+    pw, ph = int(W * 0.445), int(H * 0.80)
+    rw, rh = pw * ss, ph * ss
+    notes = list(scene.notes)
+    light_dir = view.light()
+
+    def finite(p):
+        return p[np.all(np.isfinite(p), axis=1)]
+
+    # ---- zebra panel: base + translucent offsets, framed on all of them
+    frame = _Frame(view, finite(np.concatenate([base.points] + [o.points for o in scene.offsets])),
+                   rw, rh)
+    xy, z = frame.pixels(base.points)
+    rb = rasterize(xy, z, base.tris, rw, rh)
+    ib = rb.index
+    n = rb.sample(base.normals, base.tris)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    ph_b = stripe_phase(n, view, stripes, zebra)
+    lam = np.abs(n @ light_dir)
+    front = (n @ view.eye) >= 0
+    zimg = np.ones((rh * rw, 3))
+    zimg[ib] = _shaded_zebra(ph_b, front, lam)
+    if (~front).sum() > 0.01 * max(len(ib), 1):
+        notes.append("blue-tinted stripes: back side of the surface (normals facing away)")
+    off_legend, off_rasters = [], []
+    zb_flat = rb.depth.reshape(-1)
+    for i, layer in enumerate(scene.offsets):
+        col = np.array(OFFSET_COLOURS[i % len(OFFSET_COLOURS)])
+        oxy, oz = frame.pixels(layer.points)
+        ro = rasterize(oxy, oz, layer.tris, rw, rh)
+        off_rasters.append(ro)
+        io_ = ro.index
+        on = ro.sample(layer.normals, layer.tris)
+        on /= np.maximum(np.linalg.norm(on, axis=1, keepdims=True), 1e-300)
+        shade = (0.55 + 0.45 * np.abs(on @ light_dir))[:, None] * col
+        alpha = np.where(ro.depth.reshape(-1)[io_] > zb_flat[io_], 0.30, 0.14)[:, None]
+        zimg[io_] = zimg[io_] * (1 - alpha) + shade * alpha
+        off_legend.append((layer.name, tuple(col)))
+
+    phase_img = np.zeros(rh * rw)
+    phase_img[ib] = ph_b
+    patch_img = np.full(rh * rw, -1, dtype=np.int64)
+    patch_img[ib] = base.patch[rb.tri.reshape(-1)[ib]]
+    npatch = int(base.patch.max()) + 1 if len(base.patch) else 1
+    scored = np.zeros(rh * rw, dtype=bool)
+    scored[ib] = ~stripe_singular(n, view, zebra)
+    score = _stripe_break(phase_img.reshape(rh, rw), patch_img.reshape(rh, rw),
+                          scored.reshape(rh, rw), scene.adjacent, npatch)
+
+    # ---- curvature panel: the base alone, framed on itself
+    if scene.offsets:
+        cframe = _Frame(view, finite(base.points), rw, rh)
+        cxy, cz = cframe.pixels(base.points)
+        rc = rasterize(cxy, cz, base.tris, rw, rh)
+        cn = rc.sample(base.normals, base.tris)
+        clam = np.abs(cn @ light_dir) / np.maximum(np.linalg.norm(cn, axis=1), 1e-300)
+    else:
+        cframe, rc, clam = frame, rb, lam
+    vals = base.gauss if curvature == "gauss" else base.mean
+    if vals is None:
+        vals = np.zeros(len(base.points))
+        notes.append("no curvature data")
+    vals = np.where(np.isfinite(vals), vals, np.nan)
+    cmin, cmax, cmap_name = _curvature_norm(vals, curvature)
+    cmap = matplotlib.colormaps[cmap_name]
+    cv = rc.sample(np.nan_to_num(vals), base.tris)
+    tval = np.clip((cv - cmin) / (cmax - cmin), 0, 1)
+    cimg = np.ones((rh * rw, 3))
+    cimg[rc.index] = cmap(tval)[:, :3] * (0.62 + 0.38 * clam)[:, None]
+
+    zimg = _downsample(zimg.reshape(rh, rw, 3), ss)
+    cimg = _downsample(cimg.reshape(rh, rw, 3), ss)
+
+    # ---- matplotlib composition
     fig = Figure(figsize=(W / dpi, H / dpi), dpi=dpi)
     FigureCanvasAgg(fig)
     y0 = int(H * 0.11)
@@ -282,34 +337,27 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
     ax1.set_title(f"zebra: {mode_txt}, {int(stripes)} stripes per π", fontsize=10)
     ckind = ("Gaussian curvature K  [1/length²]" if curvature == "gauss"
              else "mean curvature H  [1/length]")
-    ax2.set_title(ckind.split("  ")[0] + " (exact, per sub-patch)"
-                  if scene.base.gauss is not None else ckind, fontsize=10)
-
-    from matplotlib.cm import ScalarMappable
-
-    lo_v, hi_v = np.nanmin(vals) if np.isfinite(vals).any() else 0, np.nanmax(vals) if np.isfinite(
-        vals).any() else 0
+    ax2.set_title(ckind.split("  ")[0] + (" (exact, per patch)" if base.gauss is not None
+                                          else ""), fontsize=10)
+    fin = vals[np.isfinite(vals)]
+    lo_v, hi_v = (fin.min(), fin.max()) if len(fin) else (0.0, 0.0)
     extend = ("both" if lo_v < cmin and hi_v > cmax else "min" if lo_v < cmin
               else "max" if hi_v > cmax else "neither")
-    sm = ScalarMappable(norm=Normalize(cmin, cmax), cmap=cmap)
-    cb = fig.colorbar(sm, cax=cax, extend=extend)
-    cb.set_label(ckind, fontsize=9)
+    cb = fig.colorbar(ScalarMappable(norm=Normalize(cmin, cmax), cmap=cmap), cax=cax,
+                      extend=extend)
+    cb.set_label(ckind + ("   (1st-99th percentile)" if extend != "neither" else ""),
+                 fontsize=9)
     cb.ax.tick_params(labelsize=8)
 
-    zmin = _neighbour_min(rb.depth)
-    tol = 0.006 * max(scene.size, 1e-300) + 3.0 / frame.scale
+    panels = [(ax1, frame, _neighbour_min(rb.depth)), (ax2, cframe, _neighbour_min(rc.depth))]
 
-    def segments(curves_pts):
-        p = curves_pts
-        seg = np.stack([p[:, :-1], p[:, 1:]], axis=2).reshape(-1, 2, 3)
-        mid = seg.mean(axis=1)
-        pix, _ = frame.pixels(seg)
-        return pix / ss, mid
+    def tol(fr):  # depth tolerance of the visibility test, model units
+        return 0.006 * max(scene.size, 1e-300) + 3.0 / fr.scale
 
-    dense_inner = dense_edges = False
-    by_style: dict[str, list] = {}
+    by_style: dict[tuple, list] = {}
     for c in scene.curves:
         by_style.setdefault((c.style, c.layer), []).append(c.points)
+    dense_inner = dense_edges = False
     edge_len = None
     if ("edge", -1) in by_style:
         e = np.concatenate(by_style[("edge", -1)])
@@ -318,66 +366,69 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
         dense_inner = edge_len < 9
         dense_edges = edge_len < 3.5
     styles = {
-        "edge": dict(colors=[EDGE_COLOUR], linewidths=0.45, alpha=0.85),
-        "inner": dict(colors=[EDGE_COLOUR], linewidths=0.3, alpha=0.4),
-        "border": dict(colors=["0.15"], linewidths=0.9, alpha=0.9),
+        "edge": dict(color=EDGE_COLOUR, lw=0.45, alpha=0.85),
+        "inner": dict(color=EDGE_COLOUR, lw=0.3, alpha=0.4),
+        "border": dict(color="0.15", lw=0.9, alpha=0.9),
     }
-    for (style, li), plist in by_style.items():
-        if style in ("flagged", "offset"):
+    if edge_len is not None and edge_len < 8:
+        styles["edge"].update(lw=0.3, alpha=0.6)
+    for style in ("inner", "edge", "border"):
+        plist = by_style.get((style, -1))
+        if not plist:
             continue
         if style == "inner" and dense_inner:
             notes.append("inner edges of the macro elements not drawn (too dense at this size)")
             continue
         if style == "edge" and dense_edges:
-            notes.append("element boundaries not drawn (too dense at this size)")
+            notes.append("patch boundaries not drawn (too dense at this size)")
             continue
-        pix, mid = segments(np.concatenate(plist))
-        vis = _visible(frame, zmin, mid, tol)
-        kw = dict(styles.get(style, styles["edge"]))
-        if style == "edge" and edge_len is not None and edge_len < 8:
-            kw["linewidths"], kw["alpha"] = 0.3, 0.6
-        for ax in (ax1, ax2):
-            ax.add_collection(LineCollection(pix[vis], **kw))
+        curves = np.concatenate(plist)
+        for ax, fr, zm in panels:
+            pl = _polylines(fr, zm, curves, tol(fr), ss)
+            ax.plot(pl[:, 0], pl[:, 1], solid_capstyle="butt", **styles[style])
+    zmin = panels[0][2]
     for (style, li), plist in by_style.items():
         if style != "offset":
             continue
-        pix, mid = segments(np.concatenate(plist))
-        ro, _layer = off_rasters[li]
-        vis = _visible(frame, zmin, mid, tol) & _visible(frame, _neighbour_min(ro.depth), mid,
-                                                         tol)
+        curves = np.concatenate(plist)
         col = OFFSET_COLOURS[li % len(OFFSET_COLOURS)]
-        ax1.add_collection(LineCollection(pix[vis], colors=[col], linewidths=1.0, alpha=0.9))
+        zo = np.maximum(zmin, _neighbour_min(off_rasters[li].depth))
+        vis = _polylines(frame, zo, curves, tol(frame), ss)
+        hid = _polylines(frame, zo, curves, tol(frame), ss, hidden=True)
+        ax1.plot(vis[:, 0], vis[:, 1], color=col, lw=1.0, alpha=0.9)
+        ax1.plot(hid[:, 0], hid[:, 1], color=col, lw=0.9, alpha=0.8, ls=(0, (3, 2)))
     if ("flagged", -1) in by_style:
-        pix, mid = segments(np.concatenate(by_style[("flagged", -1)]))
-        vis = _visible(frame, zmin, mid, tol)
-        for ax in (ax1, ax2):
-            ax.add_collection(LineCollection(pix[vis], colors=["red"], linewidths=1.5))
-            ax.add_collection(LineCollection(pix[~vis], colors=["red"], linewidths=0.8,
-                                             linestyles="dashed", alpha=0.5))
+        curves = np.concatenate(by_style[("flagged", -1)])
+        for ax, fr, zm in panels:
+            vis = _polylines(fr, zm, curves, tol(fr), ss)
+            hid = _polylines(fr, zm, curves, tol(fr), ss, hidden=True)
+            ax.plot(vis[:, 0], vis[:, 1], color="red", lw=1.5, zorder=6)
+            ax.plot(hid[:, 0], hid[:, 1], color="red", lw=0.8, ls="--", alpha=0.5, zorder=6)
 
     pts = scene.points
     step = 1
-    if len(pts) > 4000:
-        step = int(np.ceil(len(pts) / 4000))
-        notes.append(f"every {step}th input point marked ({len(pts)} points)")
+    if len(pts) > MAX_MARKERS:
+        step = int(np.ceil(len(pts) / MAX_MARKERS))
+        notes.append(f"1 in {step} of the {len(pts)} input points marked")
     if len(pts):
         p = pts[::step]
-        vis = _visible(frame, zmin, p, tol)
-        pix, _ = frame.pixels(p[vis])
-        pix = pix / ss
-        msize = 9 if len(p) < 500 else 4 if len(p) < 2000 else 2
-        ax1.scatter(pix[:, 0], pix[:, 1], s=msize, c=[(1.0, 0.3, 0.3)], edgecolors="k",
-                    linewidths=0.3, zorder=5)
-        ax2.scatter(pix[:, 0], pix[:, 1], s=msize * 0.6, c="k", linewidths=0, zorder=5)
+        msize = 9 if len(p) < 400 else 4
+        for (ax, fr, zm), kw in zip(panels, (
+                dict(s=msize, c=[POINT_COLOUR], edgecolors="k", linewidths=0.3),
+                dict(s=msize * 0.6, c="k", linewidths=0)), strict=True):
+            vis = _visible(fr, zm, p, tol(fr))
+            pix, _ = fr.pixels(p[vis])
+            ax.scatter(pix[:, 0] / ss, pix[:, 1] / ss, zorder=5, **kw)
 
     handles = []
     if len(pts):
-        handles.append(Line2D([], [], ls="", marker="o", mfc=(1.0, 0.3, 0.3), mec="k", mew=0.3,
+        handles.append(Line2D([], [], ls="", marker="o", mfc=POINT_COLOUR, mec="k", mew=0.3,
                               ms=4, label="input points"))
     if ("edge", -1) in by_style and not dense_edges:
         handles.append(Line2D([], [], color=EDGE_COLOUR, lw=0.8, label="patch boundaries"))
     for name, col in off_legend:
-        handles.append(Patch(fc=col, ec=col, alpha=0.5, label=f"{name} (translucent)"))
+        handles.append(Patch(fc=col, ec=col, alpha=0.5,
+                             label=f"{name} (translucent; dashed edge: hidden)"))
     if len(scene.flagged):
         handles.append(Line2D([], [], color="red", lw=1.5,
                               label=f"flagged elements ({len(scene.flagged)})"))
@@ -385,8 +436,8 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
         ax1.legend(handles=handles, loc="lower left", fontsize=8, framealpha=0.85)
     fig.text(0.01, 0.975, scene.title, fontsize=11, va="top", ha="left", weight="bold")
     seconds = time.perf_counter() - t0
-    foot = notes + [f"stripe-break score (image) {score:.2g} (about 1 = continuous stripes); "
-                    f"rendered in {seconds:.1f} s"]
+    foot = notes + [f"stripe break measured in the image: {score:.3f} stripe widths at the "
+                    f"worst patch boundary (0 = continuous); rendered in {seconds:.1f} s"]
     fig.text(0.01, 0.01, "\n".join(foot[-6:]), fontsize=7.5, va="bottom", ha="left",
              color="0.25")
     buf = io.BytesIO()

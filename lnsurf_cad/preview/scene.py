@@ -90,27 +90,36 @@ def _unit(x):
 
 @dataclass(frozen=True)
 class View:
-    """Orthographic view: ``eye`` points from the model towards the viewer."""
+    """Orthographic view: ``eye`` points from the model towards the viewer.
+
+    ``axis`` is the direction of the zebra's light lines (see :func:`stripe_phase`); None
+    means the screen's vertical.
+    """
 
     eye: np.ndarray
     right: np.ndarray
     up: np.ndarray
+    axis: np.ndarray | None = None
 
     @staticmethod
     def from_direction(eye) -> View:
         """View from direction ``eye`` (model → viewer), world z up where possible."""
-        e = _unit(np.asarray(eye, dtype=float).reshape(3))
-        if not np.all(np.isfinite(e)) or np.linalg.norm(e) < 0.5:
+        e = np.asarray(eye, dtype=float).reshape(3)
+        if not np.all(np.isfinite(e)) or np.linalg.norm(e) < 1e-12:
             raise ValueError("view direction must be a non-zero vector")
+        e = _unit(e)
         z = np.array([0.0, 0.0, 1.0]) if abs(e[2]) < 0.95 else np.array([0.0, 1.0, 0.0])
         up = _unit(z - np.dot(z, e) * e)
         right = np.cross(up, e)
         return View(e, right, up)
 
     @staticmethod
-    def auto(layer: Layer) -> View:
+    def auto(layer: Layer, eye=None) -> View:
         """A three-quarter view onto the side the normals face (open surfaces), or a fixed
-        oblique view for closed ones (mean normal near zero)."""
+        oblique view for closed ones (mean normal near zero); ``eye`` overrides the
+        direction.  The zebra axis is fitted to the surface (:meth:`fit_axis`)."""
+        if eye is not None:
+            return View.from_direction(eye).fit_axis(layer)
         p = layer.points[layer.tris]
         area_n = 0.5 * np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
         total = area_n.sum(axis=0)
@@ -120,8 +129,27 @@ class View:
             # tilt a little so the view is not exactly along the mean normal (shows depth)
             z = np.array([0.0, 0.0, 1.0]) if abs(m[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
             side = _unit(np.cross(z, m))
-            return View.from_direction(m + 0.25 * side + 0.15 * z)
-        return View.from_direction([0.62, -0.55, 0.56])
+            v = View.from_direction(m + 0.25 * side + 0.15 * z)
+        else:
+            v = View.from_direction([0.62, -0.55, 0.56])
+        return v.fit_axis(layer)
+
+    def fit_axis(self, layer: Layer, samples: int = 4000) -> View:
+        """This view with the zebra light lines along the direction farthest from every
+        reflected view ray of the surface's front side, so the stripes' two poles
+        (where they converge, r = ±axis) fall outside the surface where possible."""
+        n = layer.normals
+        if len(n) > samples:
+            n = n[np.linspace(0, len(n) - 1, samples).astype(np.int64)]
+        ne = n @ self.eye
+        n = np.where(ne[:, None] < 0, -n, n)
+        r = 2.0 * np.abs(ne)[:, None] * n - self.eye
+        cand = _fibonacci_hemisphere(300)
+        cand = cand[np.abs(cand @ self.eye) < 0.97]
+        score = np.abs(r @ cand.T).max(axis=0) if len(r) else np.zeros(len(cand))
+        # prefer lines across the view a little (a pole behind the viewer is harmless)
+        a = cand[int(np.argmin(score + 0.02 * np.abs(cand @ self.eye)))]
+        return View(self.eye, self.right, self.up, a)
 
     def project(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Screen coordinates (..., 2) (right, up) and depth (...) (larger = nearer)."""
@@ -131,6 +159,24 @@ class View:
     def light(self) -> np.ndarray:
         return _unit(self.eye + 0.45 * self.up + 0.3 * self.right)
 
+    def zebra_frame(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(a, b, c): light-line direction a and an orthonormal b, c ⟂ a (c towards eye)."""
+        a = self.up if self.axis is None else _unit(self.axis)
+        c = _unit(self.eye - np.dot(self.eye, a) * a)
+        if np.linalg.norm(self.eye - np.dot(self.eye, a) * a) < 1e-9:
+            c = self.up
+        b = np.cross(a, c)
+        return a, b, c
+
+
+def _fibonacci_hemisphere(n: int) -> np.ndarray:
+    """n roughly uniform unit vectors with z ≥ 0 (a and −a are the same light axis)."""
+    i = np.arange(n) + 0.5
+    z = i / n
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    rho = np.sqrt(1.0 - z * z)
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
 
 ZEBRA_MODES = ("reflection", "isophote")
 
@@ -139,10 +185,11 @@ def stripe_phase(normals: np.ndarray, view: View, stripes: int = 24,
                  mode: str = "reflection") -> np.ndarray:
     """Zebra phase of unit normals: stripe index is ``floor(phase)``, colour its parity.
 
-    * ``reflection``: reflection lines of light lines at infinity parallel to the screen's
-      vertical, seen along the view: the reflected view ray r = 2(n·e)n − e, phase =
-      ``stripes`` · atan2(r·right, r·eye) / π (continuous where the normal is; integer
-      ``stripes`` keeps it periodic across ±π).
+    * ``reflection``: reflection lines of straight light lines at infinity along
+      ``view.axis`` (a cylindrical zebra environment), seen along the view: with the
+      reflected view ray r = 2(n·e)n − e, phase = ``stripes`` · (angle of r about the
+      axis) / π — continuous where the normal is; an integer ``stripes`` keeps it
+      periodic across ±π.
     * ``isophote``: phase = ``stripes`` · angle(n, light) / π.
 
     A jump of the normal by δ across a boundary shifts the reflection stripes by about
@@ -154,11 +201,26 @@ def stripe_phase(normals: np.ndarray, view: View, stripes: int = 24,
     if mode == "reflection":
         ne = n @ view.eye
         r = 2.0 * ne[..., None] * n - view.eye
-        return k * np.arctan2(r @ view.right, r @ view.eye) / np.pi
+        _a, b, c = view.zebra_frame()
+        return k * np.arctan2(r @ b, r @ c) / np.pi
     if mode == "isophote":
         c = np.clip(n @ view.light(), -1.0, 1.0)
         return k * np.arccos(c) / np.pi
     raise ValueError(f"unknown zebra mode {mode!r} (use one of {ZEBRA_MODES})")
+
+
+def stripe_singular(normals: np.ndarray, view: View, mode: str = "reflection",
+                    degrees: float = 12.0) -> np.ndarray:
+    """Where the zebra mapping itself is singular (within ``degrees`` of its poles: the
+    reflected ray along the light lines, or the isophotes' centre), so that stripes there
+    converge or turn however smooth the surface is — left out of stripe-break scores."""
+    n = np.asarray(normals, dtype=float)
+    c = np.cos(np.radians(degrees))
+    if mode == "reflection":
+        r = 2.0 * (n @ view.eye)[..., None] * n - view.eye
+        a, _, _ = view.zebra_frame()
+        return np.abs(r @ a) > c
+    return np.abs(n @ view.light()) > c
 
 
 def phase_jump(a: np.ndarray, b: np.ndarray) -> np.ndarray:
