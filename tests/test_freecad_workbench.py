@@ -281,3 +281,6 @@ def test_gui(tmp_path):
         target = REPO / "workbench" / "docs" / "screenshot.png"
         target.parent.mkdir(exist_ok=True)
         shutil.copy(shot, target)
+        window = shot.with_name(shot.stem + "_window.png")
+        if window.exists():
+            shutil.copy(window, REPO / "workbench" / "docs" / "screenshot_window.png")

@@ -182,6 +182,23 @@ def main(R):
     R["view_size"] = list(view.getSize()) if hasattr(view, "getSize") else None
     view.saveImage(shot, 1280, 1024, "White")
     R["screenshot"] = shot
+    # the whole main window too (workbench toolbar, tree, 3D view), for the README
+    Gui.updateGui()
+    window_shot = shot[:-4] + "_window.png"
+    from PySide import QtCore, QtGui  # FreeCAD's Qt wrapper
+
+    pix = mw.grab()  # the OpenGL view grabs blank under Xvfb: paint its saved image in
+    mdi = mw.findChild(QtGui.QMdiArea)
+    if mdi is not None:
+        area = mdi.viewport() if hasattr(mdi, "viewport") else mdi
+        top_left = area.mapTo(mw, QtCore.QPoint(0, 0))
+        inner = shot[:-4] + "_view.png"
+        view.saveImage(inner, area.width(), area.height(), "White")
+        painter = QtGui.QPainter(pix)
+        painter.drawImage(top_left, QtGui.QImage(inner))
+        painter.end()
+    pix.save(window_shot)
+    R["window_screenshot"] = window_shot if os.path.isfile(window_shot) else None
     if not os.path.isfile(shot) or os.path.getsize(shot) < 10000:
         R.fail("no screenshot")
     path = os.path.join(TMP, "gui.FCStd")
