@@ -1,0 +1,613 @@
+"""Kernel-neutral STEP (AP214) writer for :class:`~lnsurf_cad.faces.ShellDescription`.
+
+Writes the plain shell description directly as ISO 10303-21 text, without OCCT: one
+PRODUCT (named ``desc.name``) per description, a MANIFOLD_SURFACE_SHAPE_REPRESENTATION
+holding a SHELL_BASED_SURFACE_MODEL with one OPEN_SHELL or CLOSED_SHELL of
+ADVANCED_FACEs on B-spline surfaces (rational surfaces as the usual complex entity).
+Topology is written as described: one VERTEX_POINT per vertex, one EDGE_CURVE per
+non-degenerate edge, shared by the faces that use it.  Degenerate edges (collapsed sides)
+are left out of the loops (readers such as OCCT add degenerated edges themselves) and no
+pcurves are written (the 3D edges lie on the faces; readers compute the pcurves).
+
+Numbers are written with 17 significant digits, correctly rounded, so every double reads
+back exactly.  All text is built with numpy as fixed-width byte matrices (one row per
+entity, unused positions filled with a pad byte that is squeezed out at the end), so a
+60,000-face shell takes seconds, not minutes.  Only numpy is needed: this module also runs
+inside FreeCAD's Python, where OCP is not available.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+
+import numpy as np
+
+from .atomic import atomic_output
+from .errors import InputError
+from .faces import FaceBlock, ShellDescription
+
+__all__ = ["write_step_native"]
+
+_SCHEMAS = {
+    "AP214": (
+        "AUTOMOTIVE_DESIGN { 1 0 10303 214 1 1 1 1 }",
+        "APPLICATION_CONTEXT('core data for automotive mechanical design processes')",
+        "APPLICATION_PROTOCOL_DEFINITION('international standard','automotive_design',"
+        "2000,#1)",
+    ),
+    "AP242": (
+        "AP242_MANAGED_MODEL_BASED_3D_ENGINEERING_MIM_LF { 1 0 10303 442 1 1 4 }",
+        "APPLICATION_CONTEXT('managed model based 3d engineering')",
+        "APPLICATION_PROTOCOL_DEFINITION('international standard',"
+        "'ap242_managed_model_based_3d_engineering',2011,#1)",
+    ),
+}
+
+_PAD = 0  # filler byte of the text matrices, removed before writing
+_CHUNK_BYTES = 1 << 23  # size of the text matrices built at once
+
+# ---------------------------------------------------------------------------------------
+# Number formatting (vectorised)
+# ---------------------------------------------------------------------------------------
+
+# x87 extended precision (64-bit mantissa) or better makes x * 10**k accurate enough to
+# round to 17 digits correctly; otherwise (e.g. Windows, where longdouble is double) the
+# digits come from Python's correctly rounded '%.16e'.
+_LONGDOUBLE_OK = np.finfo(np.longdouble).nmant >= 63
+_POW10_OFFSET = 400
+_POW10 = (
+    np.power(np.longdouble(10), np.arange(-_POW10_OFFSET, _POW10_OFFSET).astype(np.longdouble))
+    if _LONGDOUBLE_OK
+    else None
+)
+_E16 = 10**16
+
+
+def _scaled(a: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """round(a * 10**(16 - e)) as int64 (17-digit mantissa for a in [10**e, 10**(e+1)))."""
+    return np.rint(a.astype(np.longdouble) * _POW10[16 - e + _POW10_OFFSET]).astype(np.int64)
+
+
+def _mantissa_exponent(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """17-digit decimal mantissa m (10**16 <= m < 10**17, or 0) and exponent e of |x|."""
+    a = np.abs(x)
+    nz = a > 0
+    e = np.zeros(a.shape, np.int64)
+    if not _LONGDOUBLE_OK:
+        text = [f"{v:.16e}" for v in a.tolist()]  # d.dddddddddddddddde+XX
+        m = np.array([int(t[0] + t[2:18]) for t in text], np.int64)
+        e = np.array([int(t[19:]) for t in text], np.int64)
+        return np.where(nz, m, 0), np.where(nz, e, 0)
+    e[nz] = np.floor(np.log10(a[nz])).astype(np.int64)
+    m = _scaled(a, e)
+    hi = m >= 10 * _E16
+    if hi.any():
+        e[hi] += 1
+        m[hi] = _scaled(a[hi], e[hi])
+    lo = nz & (m < _E16)
+    if lo.any():
+        e[lo] -= 1
+        m[lo] = _scaled(a[lo], e[lo])
+    return m, e
+
+
+# ASCII digits of 0..9999 (4 bytes each, as one uint32 per number).
+_DIG4 = np.frombuffer("".join(f"{i:04d}" for i in range(10000)).encode(), np.uint32)
+
+
+def _digits(a: np.ndarray, ndig: int) -> np.ndarray:
+    """ASCII digits (with leading zeros) of non-negative a < 10**ndig: (n,) -> (n, ndig).
+
+    Four digits at a time through a table: few integer divisions, one gather each."""
+    nq = -(-ndig // 4)
+    out = np.empty((len(a), nq), np.uint32)
+    q = a
+    for j in range(nq - 1, -1, -1):
+        q_next = q // 10000
+        out[:, j] = _DIG4[q - 10000 * q_next]
+        q = q_next
+    return out.view(np.uint8).reshape(len(a), 4 * nq)[:, 4 * nq - ndig:]
+
+
+def _exp_table() -> np.ndarray:
+    """Exponent suffix (``E-12``, nothing for 0) of exponents -400..399, 5 bytes each."""
+    tab = np.zeros((2 * _POW10_OFFSET, 5), np.uint8)
+    for i in range(2 * _POW10_OFFSET):
+        e = i - _POW10_OFFSET
+        text = f"E{e}".encode() if e else b""
+        tab[i, : len(text)] = np.frombuffer(text, np.uint8)
+    return tab
+
+
+_EXP = _exp_table()
+
+
+def _real_field(x: np.ndarray) -> np.ndarray:
+    """STEP REAL text of each value, as a (..., 24) uint8 matrix padded with _PAD.
+
+    Form ``-d.ddddddddddddddddE-ddd``: 17 significant digits, correctly rounded (so the
+    double reads back exactly), trailing mantissa zeros dropped, no exponent when it is 0
+    (``1.``, ``2.5E-1``, ``-1.2345678901234567E2``).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    shape = x.shape
+    x = x.reshape(-1)
+    n = len(x)
+    m, e = _mantissa_exponent(x)
+    first = m // 10**16
+    rest = m - first * 10**16
+    out = np.empty((n, 24), np.uint8)
+    out[:, 0] = np.where(np.signbit(x) & (m != 0), ord("-"), _PAD)
+    out[:, 1] = first + 48
+    out[:, 2] = ord(".")
+    frac = out[:, 3:19]
+    frac[...] = _digits(rest, 16)
+    # Trailing zeros -> _PAD, following the (quickly shrinking) set of rows still in zeros.
+    rows = np.flatnonzero(frac[:, 15] == 48)
+    for j in range(15, -1, -1):
+        if j < 15:
+            rows = rows[frac[rows, j] == 48]
+        if len(rows) == 0:
+            break
+        frac[rows, j] = _PAD
+    out[:, 19:24] = _EXP[e + _POW10_OFFSET]
+    return out.reshape(shape + (24,))
+
+
+def _int_field(a: np.ndarray) -> np.ndarray:
+    """Decimal text of non-negative integers, (..., W) uint8 padded with _PAD."""
+    a = np.asarray(a, dtype=np.int64)
+    shape = a.shape
+    a = a.reshape(-1)
+    width = len(str(int(a.max()))) if a.size else 1
+    out = np.ascontiguousarray(_digits(a, width))
+    if width > 1:
+        lead = a[:, None] < 10 ** np.arange(width - 1, 0, -1, dtype=np.int64)
+        out[:, : width - 1][lead] = _PAD
+    return out.reshape(shape + (width,))
+
+
+def _real_str(x: np.ndarray) -> list[str]:
+    """STEP REAL strings of a small array (knots, uncertainty)."""
+    rows = _real_field(np.asarray(x, dtype=np.float64).reshape(-1))
+    return [r[r != _PAD].tobytes().decode("ascii") for r in rows]
+
+
+def _const(text: bytes | str, n: int) -> np.ndarray:
+    if isinstance(text, str):
+        text = text.encode("ascii")
+    return np.broadcast_to(np.frombuffer(text, np.uint8), (n, len(text)))
+
+
+def _seq(fields: np.ndarray, prefixes: Sequence[bytes], seps: Sequence[bytes]) -> np.ndarray:
+    """Rows of k fields, each with its own prefix and separator: (n, k, w) -> (n, k*...)."""
+    n, k, _ = fields.shape
+    wp = max(len(p) for p in prefixes)
+    ws = max(len(s) for s in seps)
+    pre = np.full((k, wp), _PAD, np.uint8)
+    sep = np.full((k, ws), _PAD, np.uint8)
+    for i in range(k):
+        pre[i, : len(prefixes[i])] = np.frombuffer(prefixes[i], np.uint8)
+        sep[i, : len(seps[i])] = np.frombuffer(seps[i], np.uint8)
+    parts = [np.broadcast_to(pre, (n, k, wp)), fields, np.broadcast_to(sep, (n, k, ws))]
+    return np.concatenate(parts, axis=2).reshape(n, -1)
+
+
+def _grid_affixes(nu: int, nv: int, ref: bool) -> tuple[list[bytes], list[bytes]]:
+    """Prefixes/separators writing nu x nv fields as ``((a,b,...),\\n(c,...))`` minus the
+    outer parentheses."""
+    mark = b"#" if ref else b""
+    prefixes, seps = [], []
+    for i in range(nu):
+        for j in range(nv):
+            prefixes.append((b"(" if j == 0 else b"") + mark)
+            if j < nv - 1:
+                seps.append(b",")
+            else:
+                seps.append(b")" + (b",\n" if i < nu - 1 else b""))
+    return prefixes, seps
+
+
+def _list_affixes(k: int, ref: bool) -> tuple[list[bytes], list[bytes]]:
+    mark = b"#" if ref else b""
+    return [mark] * k, [b","] * (k - 1) + [b""]
+
+
+# ---------------------------------------------------------------------------------------
+# Writing
+# ---------------------------------------------------------------------------------------
+
+
+def _render(pieces: list[np.ndarray]) -> bytes:
+    text = np.concatenate([np.ascontiguousarray(p) for p in pieces], axis=1)
+    return text[text != _PAD].tobytes()
+
+
+class _Out:
+    """The output file, with text chunks rendered by worker threads (numpy releases the
+    GIL) and written in order while the next ones are being built."""
+
+    def __init__(self, f, workers: int) -> None:
+        self.f = f
+        self.pool = ThreadPoolExecutor(workers) if workers > 1 else None
+        self.depth = 2 * workers
+        self.pending: deque[Future] = deque()
+
+    def write(self, data: bytes) -> None:
+        self.flush()
+        self.f.write(data)
+
+    def submit(self, build: Callable[[int, int], list[np.ndarray]], lo: int, hi: int) -> None:
+        if self.pool is None:
+            self.f.write(_render(build(lo, hi)))
+            return
+        while len(self.pending) >= self.depth:
+            self.f.write(self.pending.popleft().result())
+        self.pending.append(self.pool.submit(lambda: _render(build(lo, hi))))
+
+    def flush(self) -> None:
+        while self.pending:
+            self.f.write(self.pending.popleft().result())
+
+    def shutdown(self) -> None:
+        """Stop the workers (dropping unwritten chunks after a failure)."""
+        for fut in self.pending:
+            fut.cancel()
+        self.pending.clear()
+        if self.pool is not None:
+            self.pool.shutdown(wait=True)
+
+
+def _emit(f: _Out, n: int, build: Callable[[int, int], list[np.ndarray]]) -> None:
+    """Write rows 0..n of one entity kind; build(lo, hi) gives the pieces of rows lo:hi."""
+    if n == 0:
+        return
+    width = sum(p.shape[1] for p in build(0, 1))
+    chunk = max(1, _CHUNK_BYTES // max(width, 1))
+    for lo in range(0, n, chunk):
+        f.submit(build, lo, min(n, lo + chunk))
+
+
+def _step_str(s: str) -> str:
+    """A STEP string literal's contents: quotes doubled, non-ASCII as \\X2\\ ... \\X0\\."""
+    out = []
+    for ch in s:
+        if ch == "'":
+            out.append("''")
+        elif ch == "\\":
+            out.append("\\\\")
+        elif 32 <= ord(ch) < 127:
+            out.append(ch)
+        else:
+            utf16 = ch.encode("utf-16-be").hex().upper()
+            out.append(f"\\X2\\{utf16}\\X0\\")
+    return "".join(out)
+
+
+def _check(desc: ShellDescription) -> None:
+    if not isinstance(desc, ShellDescription):
+        raise InputError(f"write_step_native: {type(desc).__name__} is not a ShellDescription")
+    if not isinstance(desc.name, str) or not desc.name:
+        raise InputError(f"body name must be a non-empty string, got {desc.name!r}")
+    weights = [desc.edge_weights] + [blk.weights for blk in desc.blocks]
+    weights = [np.asarray(w, np.float64) for w in weights if w is not None]
+    coords = [desc.vertices, desc.edge_poles] + [blk.poles for blk in desc.blocks]
+    for a in coords + weights:
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"body {desc.name!r}: non-finite coordinates or weights")
+    if any(np.any(w <= 0) for w in weights):
+        raise InputError(f"body {desc.name!r}: weights must be positive")
+
+
+class _Ids:
+    """Consecutive entity ids handed out in ranges."""
+
+    def __init__(self, start: int) -> None:
+        self.next = start
+
+    def take(self, n: int) -> int:
+        first = self.next
+        self.next += n
+        return first
+
+
+def _refs(a: np.ndarray) -> np.ndarray:
+    return _int_field(a)
+
+
+def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, int]) -> None:
+    name = _step_str(desc.name)
+    V = len(desc.vertices)
+    E = len(desc.edge_vertices)
+    k = desc.edge_degree
+    degenerate = (
+        np.zeros(E, bool) if desc.edge_degenerate is None else np.asarray(desc.edge_degenerate)
+    )
+    kept_edges = np.flatnonzero(~degenerate)
+    Ek = len(kept_edges)
+    compact = np.full(E, -1, np.int64)
+    compact[kept_edges] = np.arange(Ek)
+
+    # Faces: loops without degenerate edges, compacted to the left (cyclic order kept).
+    loops = []
+    for blk in desc.blocks:
+        le = np.asarray(blk.loop_edges, np.int64)
+        keep = ~degenerate[le]
+        order = np.argsort(~keep, axis=1, kind="stable")
+        le = np.take_along_axis(le, order, axis=1)
+        fw = np.take_along_axis(np.asarray(blk.loop_forward, bool), order, axis=1)
+        cnt = keep.sum(axis=1)
+        if np.any(cnt == 0):
+            raise InputError(f"body {desc.name!r}: a face has only degenerate edges")
+        loops.append((compact[le], fw, cnt))
+    used = np.concatenate([le[np.arange(le.shape[1]) < c[:, None]] for le, _, c in loops])
+    closed = bool(np.all(np.bincount(used, minlength=Ek) == 2))
+
+    # --- ids ---------------------------------------------------------------------------
+    p = ids.take(15)
+    cp_v = ids.take(V)
+    vp = ids.take(V)
+    cp_e = ids.take(Ek * (k + 1))
+    crv = ids.take(Ek)
+    ec = ids.take(Ek)
+    blocks_ids = []
+    for blk, (_le, _fw, cnt) in zip(desc.blocks, loops, strict=True):
+        F, nu, nv = blk.poles.shape[:3]
+        b = {"cp": ids.take(F * nu * nv), "srf": ids.take(F), "oe": ids.take(int(cnt.sum()))}
+        b.update(loop=ids.take(F), bound=ids.take(F), face=ids.take(F))
+        blocks_ids.append(b)
+    face_ids = np.concatenate([b["face"] + np.arange(blk.n_faces)
+                               for b, blk in zip(blocks_ids, desc.blocks, strict=True)])
+
+    # --- product structure and context --------------------------------------------------
+    size = desc.bbox_diagonal() if V else 1.0
+    unc = _real_str([max(1e-7, 1e-7 * size)])[0]
+    shell = "CLOSED_SHELL" if closed else "OPEN_SHELL"
+    head = [
+        f"#{p}=PRODUCT('{name}','{name}','',(#{ctx_ids['product']}));",
+        f"#{p + 1}=PRODUCT_DEFINITION_FORMATION('','',#{p});",
+        f"#{p + 2}=PRODUCT_DEFINITION('design','',#{p + 1},#{ctx_ids['definition']});",
+        f"#{p + 3}=PRODUCT_DEFINITION_SHAPE('','',#{p + 2});",
+        f"#{p + 4}=SHAPE_DEFINITION_REPRESENTATION(#{p + 3},#{p + 5});",
+        f"#{p + 5}=MANIFOLD_SURFACE_SHAPE_REPRESENTATION('{name}',(#{p + 10},#{p + 6}),"
+        f"#{p + 13});",
+        f"#{p + 6}=AXIS2_PLACEMENT_3D('',#{p + 7},#{p + 8},#{p + 9});",
+        f"#{p + 7}=CARTESIAN_POINT('',(0.,0.,0.));",
+        f"#{p + 8}=DIRECTION('',(0.,0.,1.));",
+        f"#{p + 9}=DIRECTION('',(1.,0.,0.));",
+        f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',(#{p + 11}));",
+    ]
+    f.write(("\n".join(head) + f"\n#{p + 11}={shell}('',(").encode("ascii"))
+    nf = len(face_ids)
+    chunk = 10000
+    for lo in range(0, nf, chunk):
+        part = face_ids[lo : lo + chunk]
+        last = lo + chunk >= nf
+        seps = [b",\n" if i % 10 == 9 else b"," for i in range(len(part))]
+        seps[-1] = b"" if last else b",\n"
+        text = _seq(_refs(part)[None], [b"#"] * len(part), seps)
+        f.write(text[text != _PAD].tobytes())
+    u = ctx_ids["units"]
+    tail = [
+        "));",
+        f"#{p + 12}=UNCERTAINTY_MEASURE_WITH_UNIT(LENGTH_MEASURE({unc}),#{u},"
+        "'distance_accuracy_value','confusion accuracy');",
+        f"#{p + 13}=( GEOMETRIC_REPRESENTATION_CONTEXT(3) "
+        f"GLOBAL_UNCERTAINTY_ASSIGNED_CONTEXT((#{p + 12})) "
+        f"GLOBAL_UNIT_ASSIGNED_CONTEXT((#{u},#{u + 1},#{u + 2})) "
+        "REPRESENTATION_CONTEXT('Context #1','3D Context with UNIT and UNCERTAINTY') );",
+        f"#{p + 14}=PRODUCT_RELATED_PRODUCT_CATEGORY('part',$,(#{p}));",
+        "",
+    ]
+    f.write("\n".join(tail).encode("ascii"))
+
+    # --- vertices ---------------------------------------------------------------------
+    verts = np.asarray(desc.vertices, np.float64)
+    _emit_points(f, cp_v, verts)
+    _emit(f, V, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(vp + np.arange(lo, hi)),
+        _const(b"=VERTEX_POINT('',#", hi - lo), _int_field(cp_v + np.arange(lo, hi)),
+        _const(b");\n", hi - lo)])
+
+    # --- edges --------------------------------------------------------------------------
+    epoles = np.asarray(desc.edge_poles, np.float64)[kept_edges]
+    _emit_points(f, cp_e, epoles.reshape(-1, 3))
+    kk = f"{k + 1},{k + 1}"
+    if desc.edge_weights is None:
+        pre = f"=B_SPLINE_CURVE_WITH_KNOTS('',{k},(".encode()
+        post = f"),.UNSPECIFIED.,.F.,.F.,({kk}),(0.,1.),.PIECEWISE_BEZIER_KNOTS.);\n".encode()
+        ew = None
+    else:
+        pre = f"=( BOUNDED_CURVE() B_SPLINE_CURVE({k},(".encode()
+        post = (f"),.UNSPECIFIED.,.F.,.F.) B_SPLINE_CURVE_WITH_KNOTS(({kk}),(0.,1.),"
+                ".PIECEWISE_BEZIER_KNOTS.) CURVE() GEOMETRIC_REPRESENTATION_ITEM() "
+                "RATIONAL_B_SPLINE_CURVE((").encode()
+        ew = np.asarray(desc.edge_weights, np.float64)[kept_edges]
+    rp, rs = _list_affixes(k + 1, True)
+    wp, ws = _list_affixes(k + 1, False)
+
+    def curves(lo: int, hi: int) -> list[np.ndarray]:
+        n = hi - lo
+        pole_ids = cp_e + np.arange(lo * (k + 1), hi * (k + 1)).reshape(n, k + 1)
+        pieces = [_const(b"#", n), _int_field(crv + np.arange(lo, hi)), _const(pre, n),
+                  _seq(_refs(pole_ids), rp, rs), _const(post, n)]
+        if ew is not None:
+            pieces += [_seq(_real_field(ew[lo:hi]), wp, ws),
+                       _const(b")) REPRESENTATION_ITEM('') );\n", n)]
+        return pieces
+
+    _emit(f, Ek, curves)
+    ev = np.asarray(desc.edge_vertices, np.int64)[kept_edges]
+    _emit(f, Ek, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(ec + np.arange(lo, hi)),
+        _const(b"=EDGE_CURVE('',#", hi - lo), _int_field(vp + ev[lo:hi, 0]),
+        _const(b",#", hi - lo), _int_field(vp + ev[lo:hi, 1]),
+        _const(b",#", hi - lo), _int_field(crv + np.arange(lo, hi)),
+        _const(b",.T.);\n", hi - lo)])
+
+    # --- faces --------------------------------------------------------------------------
+    for blk, (le, fw, cnt), b in zip(desc.blocks, loops, blocks_ids, strict=True):
+        _write_block(f, blk, le, fw, cnt, b, ec)
+
+
+def _emit_points(f: _Out, first_id: int, pts: np.ndarray) -> None:
+    _emit(f, len(pts), lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(first_id + np.arange(lo, hi)),
+        _const(b"=CARTESIAN_POINT('',", hi - lo),
+        _seq(_real_field(pts[lo:hi]), [b"(", b"", b""], [b",", b",", b")"]),
+        _const(b");\n", hi - lo)])
+
+
+def _knot_text(knots: np.ndarray, mults: np.ndarray) -> tuple[str, str]:
+    return (",".join(str(int(m)) for m in mults), ",".join(_real_str(knots)))
+
+
+def _write_block(f: _Out, blk: FaceBlock, le: np.ndarray, fw: np.ndarray, cnt: np.ndarray,
+                 b: dict[str, int], ec: int) -> None:
+    lay = blk.layout
+    F, nu, nv = blk.poles.shape[:3]
+    if nu != int(np.sum(lay.mults_u)) - lay.degree_u - 1 or \
+            nv != int(np.sum(lay.mults_v)) - lay.degree_v - 1:
+        raise InputError("face block: pole grid does not match the knot vectors")
+    poles = np.asarray(blk.poles, np.float64)
+    _emit_points(f, b["cp"], poles.reshape(-1, 3))
+
+    mu, ku = _knot_text(lay.knots_u, lay.mults_u)
+    mv, kv = _knot_text(lay.knots_v, lay.mults_v)
+    bezier = len(lay.knots_u) == 2 and len(lay.knots_v) == 2
+    spec = ".PIECEWISE_BEZIER_KNOTS." if bezier else ".UNSPECIFIED."
+    du, dv = lay.degree_u, lay.degree_v
+    if blk.weights is None:
+        pre = f"=B_SPLINE_SURFACE_WITH_KNOTS('',{du},{dv},(\n".encode()
+        post = (f"),.UNSPECIFIED.,.F.,.F.,.F.,({mu}),({mv}),({ku}),({kv}),{spec});\n"
+                .encode())
+        w = None
+    else:
+        pre = f"=( BOUNDED_SURFACE() B_SPLINE_SURFACE({du},{dv},(\n".encode()
+        post = (f"),.UNSPECIFIED.,.F.,.F.,.F.) B_SPLINE_SURFACE_WITH_KNOTS(({mu}),({mv}),"
+                f"({ku}),({kv}),{spec}) GEOMETRIC_REPRESENTATION_ITEM() "
+                "RATIONAL_B_SPLINE_SURFACE((\n").encode()
+        w = np.asarray(blk.weights, np.float64).reshape(F, nu * nv)
+    gp, gs = _grid_affixes(nu, nv, True)
+    wp, ws = _grid_affixes(nu, nv, False)
+    npole = nu * nv
+
+    def surfaces(lo: int, hi: int) -> list[np.ndarray]:
+        n = hi - lo
+        pole_ids = b["cp"] + np.arange(lo * npole, hi * npole).reshape(n, npole)
+        pieces = [_const(b"#", n), _int_field(b["srf"] + np.arange(lo, hi)), _const(pre, n),
+                  _seq(_refs(pole_ids), gp, gs), _const(post, n)]
+        if w is not None:
+            pieces += [_seq(_real_field(w[lo:hi]), wp, ws),
+                       _const(b")) REPRESENTATION_ITEM('') SURFACE() );\n", n)]
+        return pieces
+
+    _emit(f, F, surfaces)
+
+    # Oriented edges, in face order, only the first cnt[f] (non-degenerate) loop slots.
+    L = le.shape[1]
+    slot = np.arange(L)[None, :] < cnt[:, None]
+    oe_edge = le[slot]
+    oe_fw = fw[slot]
+    n_oe = len(oe_edge)
+    sense = np.where(oe_fw, ord("T"), ord("F")).astype(np.uint8)[:, None]
+    _emit(f, n_oe, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(b["oe"] + np.arange(lo, hi)),
+        _const(b"=ORIENTED_EDGE('',*,*,#", hi - lo), _int_field(ec + oe_edge[lo:hi]),
+        _const(b",.", hi - lo), sense[lo:hi], _const(b".);\n", hi - lo)])
+
+    oe_ids = np.zeros((F, L), np.int64)
+    oe_ids[slot] = b["oe"] + np.arange(n_oe)
+
+    def edge_loops(lo: int, hi: int) -> list[np.ndarray]:
+        n = hi - lo
+        fields = _refs(oe_ids[lo:hi])
+        body = _seq(fields, [b"#"] + [b",#"] * (L - 1), [b""] * L).reshape(n, L, -1)
+        body = np.where(slot[lo:hi, :, None], body, _PAD).reshape(n, -1)
+        return [_const(b"#", n), _int_field(b["loop"] + np.arange(lo, hi)),
+                _const(b"=EDGE_LOOP('',(", n), body, _const(b"));\n", n)]
+
+    _emit(f, F, edge_loops)
+    _emit(f, F, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(b["bound"] + np.arange(lo, hi)),
+        _const(b"=FACE_OUTER_BOUND('',#", hi - lo), _int_field(b["loop"] + np.arange(lo, hi)),
+        _const(b",.T.);\n", hi - lo)])
+    _emit(f, F, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(b["face"] + np.arange(lo, hi)),
+        _const(b"=ADVANCED_FACE('',(#", hi - lo), _int_field(b["bound"] + np.arange(lo, hi)),
+        _const(b"),#", hi - lo), _int_field(b["srf"] + np.arange(lo, hi)),
+        _const(b",.T.);\n", hi - lo)])
+
+
+def write_step_native(
+    descriptions: Sequence[ShellDescription] | ShellDescription,
+    path: str | os.PathLike,
+    *,
+    schema: str = "AP214",
+    author: str = "lnsurf-cad",
+    threads: int | None = None,
+) -> None:
+    """Write shell descriptions as named bodies into one STEP file (millimetres), atomically.
+
+    Args:
+        descriptions: the bodies; each becomes a PRODUCT named ``desc.name`` whose shape
+            is one open or closed shell of B-spline faces (rational where the description
+            has weights).
+        path: target file; its folder must exist.  Written through a temporary file and
+            renamed at the end, so a failure leaves nothing (and no damaged old file).
+        schema: ``"AP214"`` (AUTOMOTIVE_DESIGN) or ``"AP242"``.
+        author: the author in the header's FILE_NAME.
+        threads: threads rendering the text (default: up to 2, the CPU count).
+
+    Raises:
+        InputError: bad descriptions, schema, or output folder.
+    """
+    if isinstance(descriptions, ShellDescription):
+        descriptions = [descriptions]
+    descriptions = list(descriptions)
+    if not descriptions:
+        raise InputError("no bodies to write to STEP")
+    key = schema.upper()
+    if key not in _SCHEMAS:
+        raise InputError(f"unknown STEP schema {schema!r} (use one of {sorted(_SCHEMAS)})")
+    for desc in descriptions:
+        _check(desc)
+    from . import __version__
+
+    schema_id, app_context, protocol = _SCHEMAS[key]
+    stamp = time.strftime("%Y-%m-%dT%H:%M:%S")
+    fname = _step_str(os.path.basename(os.fspath(path)))
+    header = "\n".join([
+        "ISO-10303-21;",
+        "HEADER;",
+        "FILE_DESCRIPTION(('lnsurf-cad trimmed B-spline shells'),'2;1');",
+        f"FILE_NAME('{fname}','{stamp}',('{_step_str(author)}'),(''),"
+        f"'lnsurf_cad {__version__} native STEP writer','lnsurf_cad {__version__}','');",
+        f"FILE_SCHEMA(('{schema_id}'));",
+        "ENDSEC;",
+        "DATA;",
+        f"#1={app_context};",
+        f"#2={protocol};",
+        "#3=PRODUCT_CONTEXT('',#1,'mechanical');",
+        "#4=PRODUCT_DEFINITION_CONTEXT('part definition',#1,'design');",
+        "#5=( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT(.MILLI.,.METRE.) );",
+        "#6=( NAMED_UNIT(*) PLANE_ANGLE_UNIT() SI_UNIT($,.RADIAN.) );",
+        "#7=( NAMED_UNIT(*) SI_UNIT($,.STERADIAN.) SOLID_ANGLE_UNIT() );",
+        "",
+    ])
+    ctx_ids = {"product": 3, "definition": 4, "units": 5}
+    workers = min(2, os.cpu_count() or 1) if threads is None else max(1, threads)
+    with atomic_output(path, suffix=".step") as tmp, open(tmp, "wb", buffering=1 << 20) as raw:
+        f = _Out(raw, workers)
+        try:
+            f.write(header.encode("ascii"))
+            ids = _Ids(8)
+            for desc in descriptions:
+                _write_body(f, desc, ids, ctx_ids)
+            f.write(b"ENDSEC;\nEND-ISO-10303-21;\n")
+        finally:
+            f.shutdown()
