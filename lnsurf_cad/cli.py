@@ -52,6 +52,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="use the paper's defaults only (no centre/length repair)")
     ip.add_argument("--schema", default="AP214", choices=["AP214", "AP242"],
                     help="STEP application protocol (default AP214)")
+    ip.add_argument("--step-writer", default="native", choices=["native", "occt"],
+                    help="native: written straight from the exact data, 17 digits, fast "
+                    "(default); occt: OCCT's STEPCAFControl writer (12 digits, with pcurves)")
     ip.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     ip.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     for hook in _extensions():
@@ -156,7 +159,12 @@ def _interpolate(args) -> int:
             times["backward check"] = time.perf_counter() - t
         prog("STEP", 0.85)
         t = time.perf_counter()
-        write_step(shapes, args.output, schema=args.schema)
+        if args.step_writer == "native":
+            from .step_writer import write_step_native
+
+            write_step_native(bodies, args.output, schema=args.schema)
+        else:
+            write_step(shapes, args.output, schema=args.schema)
         times["step"] = time.perf_counter() - t
     finally:
         prog.close()

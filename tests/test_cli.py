@@ -147,3 +147,14 @@ def test_linnor_method_on_quads_and_offset_refused(tmp_path, capsys):
                        "-o", str(tmp_path / "x.step"), "--method", "linnor", "--offset", "1"],
                       capsys)
     assert code == 2 and "--method ln" in se and not (tmp_path / "x.step").exists()
+
+
+def test_occt_step_writer_option(tmp_path, capsys):
+    pytest.importorskip("OCP")
+    out = tmp_path / "occt.step"
+    code, _, _ = run(["interpolate", os.path.join(SAMPLES, "sphere_octant.obj"), "-o", str(out),
+                      "--offset", "1", "--step-writer", "occt", "-q"], capsys)
+    assert code == 0
+    from lnsurf_cad.occ import read_step
+
+    assert [n for n, _ in read_step(out)] == ["base", "offset 1"]
