@@ -100,10 +100,15 @@ def main():
 
             sb, t_sb = timed(build_shell, desc_b)
             so, t_so = timed(build_shell, desc_o)
+            from lnsurf_cad.step_writer import write_step_native
+
             with tempfile.TemporaryDirectory() as tmp:
                 _, t_wb = timed(write_step, [("base", sb)], os.path.join(tmp, "b.step"))
                 _, t_wo = timed(write_step, [("offset", so)], os.path.join(tmp, "o.step"))
                 sz = os.path.getsize(os.path.join(tmp, "o.step"))
+                _, t_nb = timed(write_step_native, [desc_b], os.path.join(tmp, "nb.step"))
+                _, t_no = timed(write_step_native, [desc_o], os.path.join(tmp, "no.step"))
+            row.update(native_b=t_nb, native_o=t_no)
             occ_t, occ_poles, occ_err = occt_approx_offsets(desc_b, d, args.occ_sample)
             row.update(occ_b=t_sb, occ_o=t_so, step_b=t_wb, step_o=t_wo, step_mb=sz / 1e6,
                        appx_face=occ_t, appx_all=occ_t * desc_b.n_faces, appx_poles=occ_poles,
@@ -116,7 +121,8 @@ def main():
           f"numpy {np.__version__}")
     hdr = ("triangles sub-patches | core s (tri/s) | offset family s (sub/s) | desc s | "
            "fwd err | OCCT base s | STEP base s | OCCT off s | STEP off s (MB) | "
-           "OCCT approx 1e-7: s/face, est. all faces s, poles/face, measured err")
+           "OCCT approx 1e-7: s/face, est. all faces s, poles/face, measured err | "
+           "native STEP base s, offset s")
     print(hdr)
     for r in rows:
         line = (f"{r['tri']:>9} {r['sub']:>11} | {r['core']:.3f} ({r['core_rate']:.0f}) | "
@@ -124,7 +130,8 @@ def main():
         if "occ_b" in r:
             line += (f" | {r['occ_b']:.2f} | {r['step_b']:.2f} | {r['occ_o']:.2f} | "
                      f"{r['step_o']:.2f} ({r['step_mb']:.1f}) | {r['appx_face']*1e3:.1f} ms, "
-                     f"{r['appx_all']:.1f}, {r['appx_poles']:.0f}, {r['appx_err']:.1e}")
+                     f"{r['appx_all']:.1f}, {r['appx_poles']:.0f}, {r['appx_err']:.1e} | "
+                     f"{r['native_b']:.2f}, {r['native_o']:.2f}")
         print(line)
 
 
