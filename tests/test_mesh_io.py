@@ -13,6 +13,7 @@ import pytest
 from lnsurf_cad import mesh as M
 from lnsurf_cad.errors import InputError
 from lnsurf_cad.mesh import (
+from lnsurf_cad.mesh.normals import NOTE_ESTIMATED
     Mesh,
     edge_face_table,
     estimate_normals,
@@ -133,7 +134,7 @@ def test_obj_without_normals_estimates_them(tmp_path):
     text += "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in CAP_F)
     m = read_mesh(write(tmp_path, "cap.obj", text))
     assert m.normals_estimated
-    assert "normals estimated from faces (angle-weighted, refined by a local quadric fit)" in m.notes
+    assert NOTE_ESTIMATED in m.notes
     np.testing.assert_allclose(m.normals[0], [0, 0, 1], atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(m.normals, axis=1), 1.0)
 
@@ -301,7 +302,7 @@ def test_stl_normals_estimated_on_a_fine_sphere(tmp_path, ms, ascii_):
     pytest.importorskip("trimesh")
     v, f = ms.icosphere(4 if not ascii_ else 3)
     m = read_mesh(write_stl(tmp_path / "s.stl", 5.0 * v, f, ascii_))
-    assert m.normals_estimated and "normals estimated from faces (angle-weighted, refined by a local quadric fit)" in m.notes
+    assert m.normals_estimated and NOTE_ESTIMATED in m.notes
     assert (m.n_vertices, m.n_faces) == (len(v), len(f))  # corners merged into vertices
     exact = m.vertices / np.linalg.norm(m.vertices, axis=1, keepdims=True)
     angle = np.degrees(np.arccos(np.clip((m.normals * exact).sum(axis=1), -1, 1)))
