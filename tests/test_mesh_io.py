@@ -13,7 +13,6 @@ import pytest
 from lnsurf_cad import mesh as M
 from lnsurf_cad.errors import InputError
 from lnsurf_cad.mesh import (
-from lnsurf_cad.mesh.normals import NOTE_ESTIMATED
     Mesh,
     edge_face_table,
     estimate_normals,
@@ -23,6 +22,7 @@ from lnsurf_cad.mesh.normals import NOTE_ESTIMATED
     write_obj,
     write_ply,
 )
+from lnsurf_cad.mesh.normals import NOTE_ESTIMATED
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"
