@@ -58,7 +58,8 @@ def _solve_and_certify(fixed, normals4):
     pn = _sub_patch_normals(normals4)
     J = rg.jacobian_coefficients(patches, pn).reshape(-1, 36)
     finite = np.isfinite(J).all(axis=1)
-    scale = np.where(finite, np.abs(np.where(np.isfinite(J), J, 0)).max(axis=1), 1.0)
+    scale = np.abs(np.nan_to_num(J, nan=0.0, posinf=0.0, neginf=0.0)).max(axis=1)
+    scale[~finite] = 1.0
     scale = np.maximum(scale, 1e-300)
     status_p = np.full(len(J), rg.FOLDED)
     jmin = np.full(len(J), -np.inf)
