@@ -49,6 +49,16 @@ def export_step(objects, path) -> str:
     if not objs:
         raise InputError("nothing selected to export")
     path = os.fspath(path)
+    descs = _descriptions(objs)
+    if descs is not None:  # LN features: the command line's own writer, exact data
+        from lnsurf_cad.step_writer import write_step_native
+
+        write_step_native(descs, path)
+        FreeCAD.Console.PrintMessage(
+            f"LN Surfaces: wrote {len(objs)} bodies ({', '.join(o.Label for o in objs)}) "
+            f"to {path}\n"
+        )
+        return path
     suffix = os.path.splitext(path)[1]
     if suffix.lower() not in _SUFFIXES:
         suffix = ".step"  # Import.export chooses the format by the ending
@@ -63,6 +73,23 @@ def export_step(objects, path) -> str:
         f"LN Surfaces: wrote {len(objs)} bodies ({', '.join(o.Label for o in objs)}) to {path}\n"
     )
     return path
+
+
+def _descriptions(objs):
+    """Shell descriptions of LN surface/offset features (the exact data), or None if any
+    object is something else (then FreeCAD's own writer is used for all)."""
+    from .features import is_ln_offset, is_ln_surface
+
+    out = []
+    for obj in objs:
+        if is_ln_surface(obj):
+            out.append(obj.Proxy.ln_surface(obj).to_shell_description(obj.Label))
+        elif is_ln_offset(obj) and obj.Base is not None and is_ln_surface(obj.Base):
+            off = obj.Base.Proxy.offset_family(obj.Base).at(float(obj.Distance.Value))
+            out.append(off.to_shell_description(obj.Label))
+        else:
+            return None
+    return out
 
 
 exportSTEP = export_step
