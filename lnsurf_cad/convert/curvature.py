@@ -1,0 +1,80 @@
+"""Where LN patches can work: Gaussian curvature sampled over a face.
+
+An LN patch with a parabolic point is parabolic everywhere (Jüttler–Sampoli, Remark 1
+after the Conjecture in Section 4.3): its vertex normals are linearly dependent and its
+exact offset (Section 5) does not exist.  So a face is classified from its Gaussian
+curvature K at a grid of points inside it, made scale-free by the face size L (bounding
+box diagonal of the samples): ``k = K·L²``.
+
+* ``parabolic``: |k| < ``eps`` everywhere (planes, cylinders, cones, developable and
+  ruled-straight B-splines): LN cannot represent it — refused.
+* ``mixed``: k > eps somewhere and k < -eps elsewhere: the face has parabolic curves
+  (inflections); conversion is attempted, but elements across those curves get nearly
+  dependent normals and may have no usable exact offset (measured per element).
+* ``partly parabolic``: one sign, with |k| < eps in part of the face.
+* ``elliptic`` / ``hyperbolic``: one sign, |k| ≥ eps everywhere sampled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: |K|·L² below this counts as parabolic (flat at the scale of the face).
+PARABOLIC_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class CurvatureInfo:
+    """Sampled Gaussian curvature of a face (k = K·L², dimensionless)."""
+
+    kind: str
+    k_min: float
+    k_max: float
+    parabolic_fraction: float
+    size: float
+    samples: int
+    undefined: int = 0
+    #: a typical radius of curvature, L / sqrt(90th percentile of |k|) (inf if flat)
+    radius: float = float("inf")
+
+    def describe(self) -> str:
+        return (f"{self.kind} (K·L² from {self.k_min:.3g} to {self.k_max:.3g}, "
+                f"{100 * self.parabolic_fraction:.0f}% of {self.samples} samples with "
+                f"|K|·L² < {PARABOLIC_EPS:g})")
+
+
+def classify(face, n: int = 15, eps: float = PARABOLIC_EPS) -> CurvatureInfo:
+    """Classify a face source by its Gaussian curvature at an n × n grid inside it."""
+    u0, u1, v0, v1 = face.uv_bounds
+    g = (np.arange(n) + 0.5) / n
+    uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
+    uv = uv.reshape(-1, 2)
+    inside = face.inside(uv)
+    if inside.sum() < 4:  # very thin trimmed face: sample densely
+        g = (np.arange(3 * n) + 0.5) / (3 * n)
+        uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
+        uv = uv.reshape(-1, 2)
+        inside = face.inside(uv)
+    uv = uv[inside] if inside.any() else uv
+    p, _, _ = face.eval(uv)
+    size = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0))) if len(p) > 1 else 0.0
+    K = np.asarray(face.curvature(uv), float)
+    undefined = int((~np.isfinite(K)).sum())
+    k = K[np.isfinite(K)] * size * size
+    if len(k) == 0:
+        return CurvatureInfo("parabolic", 0.0, 0.0, 1.0, size, len(uv), undefined)
+    flat = np.abs(k) < eps
+    pos, neg = (k >= eps).any(), (k <= -eps).any()
+    if flat.all():
+        kind = "parabolic"
+    elif pos and neg:
+        kind = "mixed"
+    elif flat.any():
+        kind = "partly parabolic"
+    else:
+        kind = "elliptic" if pos else "hyperbolic"
+    q = float(np.percentile(np.abs(k), 90))
+    return CurvatureInfo(kind, float(k.min()), float(k.max()), float(flat.mean()), size,
+                         len(uv), undefined, size / np.sqrt(q) if q > 0 else float("inf"))

@@ -1,0 +1,409 @@
+"""OCCT faces as sources for the LN conversion (:mod:`lnsurf_cad.convert`), and the
+OCCT side of its output.
+
+* :func:`read_shape` reads BREP or STEP files; :func:`shape_faces` lists their faces.
+* :class:`OccShape` / :class:`OccFace` implement the kernel-neutral face-source interface
+  of :mod:`lnsurf_cad.convert.source` with OCCT evaluation: points and derivatives from
+  the face's ``Geom_Surface`` (location included), normals reversed on REVERSED faces,
+  Gaussian curvature from ``GeomLProp_SLProps``, trims from
+  ``BRepTopAdaptor_FClass2d``, and the boundary as pcurves (``BRepAdaptor_Curve2d``) of
+  edges numbered once per shape, so adjacent faces are sampled at the same edge points.
+* :func:`project_points` measures distances with ``GeomAPI_ProjectPointOnSurf``
+  (independent of the conversion's own projection).
+* :func:`offset_kept_face` is the fallback for faces that stay as they are (planes,
+  cylinders, parabolic B-splines): a plane is translated (exact), other faces are
+  offset by ``BRepOffsetAPI_MakeOffsetShape`` (analytic surfaces stay analytic and
+  exact; free-form faces get OCCT's procedural ``Geom_OffsetSurface``).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from OCP.BRep import BRep_Builder, BRep_Tool
+from OCP.BRepAdaptor import BRepAdaptor_Curve2d, BRepAdaptor_Surface
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace, BRepBuilderAPI_Transform
+from OCP.BRepCheck import BRepCheck_Analyzer
+from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
+from OCP.BRepTopAdaptor import BRepTopAdaptor_FClass2d
+from OCP.GeomAbs import GeomAbs_SurfaceType
+from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+from OCP.GeomLib import GeomLib_IsPlanarSurface
+from OCP.GeomLProp import GeomLProp_SLProps
+from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Trsf, gp_Vec
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_FORWARD, TopAbs_IN, TopAbs_ON
+from OCP.TopAbs import TopAbs_REVERSED, TopAbs_VERTEX, TopAbs_WIRE
+from OCP.TopExp import TopExp, TopExp_Explorer
+from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Face, TopoDS_Shape
+from OCP.TopTools import TopTools_IndexedMapOfShape
+
+from lnsurf_cad.convert.source import BoundaryCurve, FaceSource, ShapeSource
+from lnsurf_cad.errors import InputError
+
+__all__ = [
+    "OccFace",
+    "OccShape",
+    "face_window",
+    "make_compound",
+    "offset_kept_face",
+    "project_points",
+    "read_shape",
+    "shape_faces",
+    "to_topods_face",
+]
+
+_KINDS = {
+    GeomAbs_SurfaceType.GeomAbs_Plane: "plane",
+    GeomAbs_SurfaceType.GeomAbs_Cylinder: "cylinder",
+    GeomAbs_SurfaceType.GeomAbs_Cone: "cone",
+    GeomAbs_SurfaceType.GeomAbs_Sphere: "sphere",
+    GeomAbs_SurfaceType.GeomAbs_Torus: "torus",
+    GeomAbs_SurfaceType.GeomAbs_BezierSurface: "bezier",
+    GeomAbs_SurfaceType.GeomAbs_BSplineSurface: "bspline",
+    GeomAbs_SurfaceType.GeomAbs_SurfaceOfRevolution: "revolution",
+    GeomAbs_SurfaceType.GeomAbs_SurfaceOfExtrusion: "extrusion",
+    GeomAbs_SurfaceType.GeomAbs_OffsetSurface: "offset",
+}
+#: Surface kinds whose offsets OCCT represents exactly by a surface of the same kind.
+ANALYTIC_OFFSET = ("plane", "cylinder", "cone", "sphere", "torus")
+
+
+def read_shape(path: str | os.PathLike) -> TopoDS_Shape:
+    """Read a BREP (``.brep``, ``.brp``) or STEP (``.step``, ``.stp``) file as one shape.
+
+    Raises:
+        InputError: missing file, unknown extension, or OCCT cannot read it.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    ext = p.suffix.lower()
+    if ext in (".brep", ".brp"):
+        shape = TopoDS_Shape()
+        if not BRepTools.Read_s(shape, str(p), BRep_Builder()) or shape.IsNull():
+            raise InputError(f"{p}: OCCT cannot read this BREP file")
+        return shape
+    if ext in (".step", ".stp"):
+        from lnsurf_cad.occ.step import read_step_shape
+
+        return read_step_shape(p)
+    raise InputError(f"{p}: unknown file type {ext!r} (use .step, .stp, .brep or .brp)")
+
+
+def shape_faces(shape: TopoDS_Shape) -> list[TopoDS_Face]:
+    """The distinct faces of ``shape`` in exploration order (the face numbers of reports)."""
+    m = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, m)
+    return [TopoDS.Face_s(m.FindKey(i)) for i in range(1, m.Extent() + 1)]
+
+
+def to_topods_face(obj) -> TopoDS_Face:
+    """A ``TopoDS_Face`` from a cadquery/build123d Face, an OCP face, or a shape with
+    exactly one face."""
+    shape = getattr(obj, "wrapped", obj)
+    if not isinstance(shape, TopoDS_Shape) or shape.IsNull():
+        raise InputError(f"expected a face (cadquery, build123d or OCP), got {type(obj).__name__}")
+    if shape.ShapeType() == TopAbs_FACE:
+        return TopoDS.Face_s(shape)
+    faces = shape_faces(shape)
+    if len(faces) != 1:
+        raise InputError(f"expected one face, the shape has {len(faces)} faces")
+    return faces[0]
+
+
+def face_window(face: TopoDS_Face, u: tuple[float, float], v: tuple[float, float]) -> TopoDS_Face:
+    """The rectangle ``u × v`` (fractions of the face's uv bounds) of the face's surface, as
+    a new untrimmed face with the same orientation (e.g. a window of a huge terrain)."""
+    u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+    a, b = (u0 + (u1 - u0) * float(x) for x in u)
+    c, d = (v0 + (v1 - v0) * float(x) for x in v)
+    mk = BRepBuilderAPI_MakeFace(BRep_Tool.Surface_s(face), a, b, c, d, 1e-7)
+    if not mk.IsDone():
+        raise InputError("cannot make the face window (empty or outside the surface)")
+    out = mk.Face()
+    return TopoDS.Face_s(out.Oriented(face.Orientation()))
+
+
+class OccFace(FaceSource):
+    """One OCCT face as a conversion source (see :mod:`lnsurf_cad.convert.source`).
+
+    Attributes (besides the interface): ``face`` (the ``TopoDS_Face`` as found in the
+    shape), ``surface`` (its ``Geom_Surface``, location included), ``seconds`` (time spent
+    in OCCT calls for this face, accumulated).
+    """
+
+    def __init__(self, face: TopoDS_Face, index: int = 0, edge_map=None, vertex_map=None):
+        self.face = face
+        self.index = int(index)
+        self.sign = -1.0 if face.Orientation() == TopAbs_REVERSED else 1.0
+        self._fwd = TopoDS.Face_s(face.Oriented(TopAbs_FORWARD))
+        self.surface = BRep_Tool.Surface_s(face)
+        adaptor = BRepAdaptor_Surface(face)
+        self.kind = _KINDS.get(adaptor.GetType(), "other")
+        if self.kind in ("bspline", "bezier", "other"):
+            if GeomLib_IsPlanarSurface(self.surface, 1e-9).IsPlanar():
+                self.planar = True
+            else:
+                self.planar = False
+        else:
+            self.planar = self.kind == "plane"
+        self.name = f"face {self.index} ({self.kind}{', reversed' if self.sign < 0 else ''})"
+        self.uv_bounds = tuple(BRepTools.UVBounds_s(face))
+        self._per = (
+            adaptor.UPeriod() if adaptor.IsUPeriodic() else 0.0,
+            adaptor.VPeriod() if adaptor.IsVPeriodic() else 0.0,
+        )
+        self.seconds = 0.0
+        self._props1 = GeomLProp_SLProps(self.surface, 1, 1e-9)
+        self._props2 = GeomLProp_SLProps(self.surface, 2, 1e-9)
+        self._classifier = None
+        if edge_map is None or vertex_map is None:
+            edge_map, vertex_map = TopTools_IndexedMapOfShape(), TopTools_IndexedMapOfShape()
+            TopExp.MapShapes_s(face, TopAbs_EDGE, edge_map)
+            TopExp.MapShapes_s(face, TopAbs_VERTEX, vertex_map)
+        self.boundary = self._boundary(edge_map, vertex_map)
+        self.analytic_offset = self.kind in ANALYTIC_OFFSET or self.planar
+
+    # ------------------------------------------------------------------ interface
+    @property
+    def periodic(self):
+        return self._per
+
+    @property
+    def param_bounds(self):
+        """The surface's own bounds, limited to the face's uv box grown by half its span."""
+        a, b, c, d = self.surface.Bounds()
+        u0, u1, v0, v1 = self.uv_bounds
+        du, dv = 0.5 * (u1 - u0), 0.5 * (v1 - v0)
+        return (max(a, u0 - du), min(b, u1 + du), max(c, v0 - dv), min(d, v1 + dv))
+
+    def eval(self, uv):
+        t = time.perf_counter()
+        uv = np.asarray(uv, float).reshape(-1, 2)
+        p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
+        d1, pc, uc, vc = self.surface.D1, p.Coord, du.Coord, dv.Coord
+        rows = []
+        for u, v in uv.tolist():
+            d1(u, v, p, du, dv)
+            rows.append(pc() + uc() + vc())
+        out = np.array(rows, float).reshape(-1, 9)
+        self.seconds += time.perf_counter() - t
+        return out[:, :3], out[:, 3:6], out[:, 6:]
+
+    def normals(self, uv):
+        uv = np.asarray(uv, float).reshape(-1, 2)
+        _, su, sv = self.eval(uv)
+        n = np.cross(su, sv)
+        ln = np.linalg.norm(n, axis=1)
+        scale = np.linalg.norm(su, axis=1) * np.linalg.norm(sv, axis=1)
+        bad = ~(ln > 1e-10 * np.maximum(scale, 1e-300))
+        if bad.any():
+            n[bad] = [self._singular_normal(u, v) for u, v in uv[bad]]
+            ln[bad] = np.linalg.norm(n[bad], axis=1)
+        return self.sign * n / ln[:, None]
+
+    def _singular_normal(self, u, v):
+        """Normal at a singular parameter (pole): OCCT's limit normal, else a nudge inward."""
+        t = time.perf_counter()
+        pr = self._props1
+        pr.SetParameters(u, v)
+        if pr.IsNormalDefined():
+            d = pr.Normal()
+            self.seconds += time.perf_counter() - t
+            return (d.X(), d.Y(), d.Z())
+        u0, u1, v0, v1 = self.uv_bounds
+        cu, cv = 0.5 * (u0 + u1), 0.5 * (v0 + v1)
+        for eps in (1e-7, 1e-5, 1e-3):
+            uu, vv = u + eps * (cu - u), v + eps * (cv - v)
+            p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
+            self.surface.D1(uu, vv, p, du, dv)
+            n = np.cross([du.X(), du.Y(), du.Z()], [dv.X(), dv.Y(), dv.Z()])
+            if np.linalg.norm(n) > 0:
+                self.seconds += time.perf_counter() - t
+                return tuple(n)
+        self.seconds += time.perf_counter() - t
+        return (np.nan, np.nan, np.nan)
+
+    def curvature(self, uv):
+        t = time.perf_counter()
+        uv = np.asarray(uv, float).reshape(-1, 2)
+        out = np.full(len(uv), np.nan)
+        pr = self._props2
+        for i, (u, v) in enumerate(uv.tolist()):
+            pr.SetParameters(u, v)
+            if pr.IsCurvatureDefined():
+                out[i] = pr.GaussianCurvature()
+        self.seconds += time.perf_counter() - t
+        return out
+
+    def inside(self, uv):
+        t = time.perf_counter()
+        if self._classifier is None:
+            u0, u1, v0, v1 = self.uv_bounds
+            tol = 1e-9 * max(u1 - u0, v1 - v0, 1e-300)
+            self._classifier = BRepTopAdaptor_FClass2d(self._fwd, tol)
+        uv = np.asarray(uv, float).reshape(-1, 2)
+        cl = self._classifier
+        out = np.empty(len(uv), bool)
+        for i, (u, v) in enumerate(uv.tolist()):
+            s = cl.Perform(gp_Pnt2d(u, v))
+            out[i] = s == TopAbs_IN or s == TopAbs_ON
+        self.seconds += time.perf_counter() - t
+        return out
+
+    # ------------------------------------------------------------------ boundary
+    def _boundary(self, edge_map, vertex_map) -> list[BoundaryCurve]:
+        out = []
+        wexp = TopExp_Explorer(self._fwd, TopAbs_WIRE)
+        while wexp.More():
+            we = BRepTools_WireExplorer(TopoDS.Wire_s(wexp.Current()), self._fwd)
+            while we.More():
+                edge = we.Current()
+                out.append(self._curve(edge, edge_map, vertex_map))
+                we.Next()
+            wexp.Next()
+        return out
+
+    def _curve(self, edge, edge_map, vertex_map) -> BoundaryCurve:
+        c2 = BRepAdaptor_Curve2d(edge, self._fwd)
+        t0, t1 = c2.FirstParameter(), c2.LastParameter()
+        ef = TopoDS.Edge_s(edge.Oriented(TopAbs_FORWARD))
+        va, vb = TopExp.FirstVertex_s(ef), TopExp.LastVertex_s(ef)
+        eid = edge_map.FindIndex(edge) - 1
+        if eid < 0:
+            raise InputError(f"{self.name}: an edge of its boundary is not in the shape")
+        v0 = vertex_map.FindIndex(va) - 1 if not va.IsNull() else -1
+        v1 = vertex_map.FindIndex(vb) - 1 if not vb.IsNull() else -1
+
+        def uv(t, c2=c2, owner=self):
+            s = time.perf_counter()
+            res = np.empty((len(t), 2))
+            for i, x in enumerate(np.asarray(t, float).tolist()):
+                p = c2.Value(x)
+                res[i] = (p.X(), p.Y())
+            owner.seconds += time.perf_counter() - s
+            return res
+
+        return BoundaryCurve(
+            edge=eid, v0=v0, v1=v1, t0=t0, t1=t1, uv=uv,
+            degenerate=bool(BRep_Tool.Degenerated_s(ef)),
+        )
+
+
+class OccShape(ShapeSource):
+    """The faces of an OCCT shape (all, or a selection by face number) as one conversion
+    source; edges and vertices are numbered once for the whole shape so that faces that
+    share an edge are sampled at the same points."""
+
+    def __init__(self, shape, faces=None, label: str = ""):
+        shape = getattr(shape, "wrapped", shape)
+        if not isinstance(shape, TopoDS_Shape) or shape.IsNull():
+            raise InputError(f"expected an OCCT shape, got {type(shape).__name__}")
+        self.shape = shape
+        all_faces = shape_faces(shape)
+        if not all_faces:
+            raise InputError(f"{label or 'shape'}: has no faces")
+        if faces is None:
+            faces = range(len(all_faces))
+        faces = list(faces)
+        for f in faces:
+            if not 0 <= int(f) < len(all_faces):
+                raise InputError(
+                    f"{label or 'shape'}: face {f} does not exist (faces 0-{len(all_faces) - 1})"
+                )
+        em, vm = TopTools_IndexedMapOfShape(), TopTools_IndexedMapOfShape()
+        TopExp.MapShapes_s(shape, TopAbs_EDGE, em)
+        TopExp.MapShapes_s(shape, TopAbs_VERTEX, vm)
+        self.n_faces_total = len(all_faces)
+        super().__init__([OccFace(all_faces[int(f)], int(f), em, vm) for f in faces], label)
+
+
+def project_points(face: OccFace, points: np.ndarray) -> np.ndarray:
+    """Distances of points to the face's surface by ``GeomAPI_ProjectPointOnSurf`` (within
+    the face's uv bounds), independent of the conversion's own Gauss–Newton projection."""
+    u0, u1, v0, v1 = face.uv_bounds
+    out = np.empty(len(points))
+    proj = GeomAPI_ProjectPointOnSurf()
+    proj.Init(face.surface, u0, u1, v0, v1, 1e-9)
+    for i, (x, y, z) in enumerate(np.asarray(points, float).tolist()):
+        proj.Perform(gp_Pnt(x, y, z))
+        out[i] = proj.LowerDistance() if proj.NbPoints() else np.nan
+    return out
+
+
+def offset_kept_face(face: OccFace, distance: float):
+    """Offset of a face kept as it is, and how it was made.
+
+    Returns:
+        (shape, how): ``how`` is ``"translated plane (exact)"``, ``"analytic <kind>
+        (exact)"`` or ``"OCCT <type>"`` for the procedural offset of a free-form face.
+        ``shape`` is None if OCCT failed.
+    """
+    from OCP.BRepOffset import BRepOffset_Skin
+    from OCP.BRepOffsetAPI import BRepOffsetAPI_MakeOffsetShape
+    from OCP.GeomAbs import GeomAbs_Arc
+
+    if face.planar:
+        u0, u1, v0, v1 = face.uv_bounds
+        n = face.normals(np.array([[0.5 * (u0 + u1), 0.5 * (v0 + v1)]]))[0]
+        tr = gp_Trsf()
+        tr.SetTranslation(gp_Vec(*(distance * n)))
+        return BRepBuilderAPI_Transform(face.face, tr, True).Shape(), "translated plane (exact)"
+    mk = BRepOffsetAPI_MakeOffsetShape()
+    try:
+        mk.PerformByJoin(face.face, float(distance), 1e-7, BRepOffset_Skin, False, False,
+                         GeomAbs_Arc)
+        if not mk.IsDone():
+            return None, "OCCT offset failed"
+        shape = mk.Shape()
+    except Exception as exc:  # noqa: BLE001 - OCCT raises Standard_Failure subclasses
+        return None, f"OCCT offset failed ({type(exc).__name__})"
+    faces = shape_faces(shape)
+    kinds = sorted({_KINDS.get(BRepAdaptor_Surface(f).GetType(), "other") for f in faces})
+    exact = all(k in ANALYTIC_OFFSET for k in kinds)
+    how = f"analytic {'/'.join(kinds)} (exact)" if exact else f"OCCT {'/'.join(kinds)} surface"
+    return shape, how
+
+
+def offset_face_error(face: OccFace, shape, distance: float, n: int = 9) -> float:
+    """Max distance between p + d·n of the original face (sample grid inside the face) and
+    the offset shape (its faces' surfaces, by projection)."""
+    u0, u1, v0, v1 = face.uv_bounds
+    g = (np.arange(n) + 0.5) / n
+    uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
+    uv = uv.reshape(-1, 2)
+    uv = uv[face.inside(uv)]
+    if not len(uv):
+        return float("nan")
+    p, _, _ = face.eval(uv)
+    q = p + distance * face.normals(uv)
+    best = np.full(len(q), np.inf)
+    for f in shape_faces(shape):
+        s = BRep_Tool.Surface_s(f)
+        a, b, c, d = BRepTools.UVBounds_s(f)
+        proj = GeomAPI_ProjectPointOnSurf()
+        proj.Init(s, a, b, c, d, 1e-9)
+        for i, (x, y, z) in enumerate(q.tolist()):
+            proj.Perform(gp_Pnt(x, y, z))
+            if proj.NbPoints():
+                best[i] = min(best[i], proj.LowerDistance())
+    return float(best.max())
+
+
+def make_compound(shapes) -> TopoDS_Compound:
+    """A compound of the given shapes (None entries skipped)."""
+    comp = TopoDS_Compound()
+    b = BRep_Builder()
+    b.MakeCompound(comp)
+    for s in shapes:
+        if s is not None:
+            b.Add(comp, getattr(s, "wrapped", s))
+    return comp
+
+
+def is_valid(shape) -> bool:
+    """``BRepCheck_Analyzer`` validity."""
+    return bool(BRepCheck_Analyzer(shape).IsValid())
