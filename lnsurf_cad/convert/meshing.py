@@ -61,10 +61,20 @@ class _UnionFind:
 
 
 class FaceMetric:
-    """Per-face scales from a sample grid: the mean first fundamental form (as the affine
-    map ``A`` with |A du|² ≈ duᵀ G du), the face area and size."""
+    """The face's mesh metric, from a sample grid: the mean over the face of the
+    curvature metric ``|II| / κ_max`` (II the second fundamental form with its principal
+    curvatures replaced by their absolute values, bounded below by κ_max / aspect²), as the
+    affine map ``A`` with |A du|² ≈ duᵀ M du.
 
-    def __init__(self, face, n: int = 9):
+    Triangles equilateral in this metric have about the 3D size h in the direction of
+    the strongest curvature and up to ``aspect`` times that along flatter directions (the
+    shape that keeps the Gauss image of an element well shaped: with 3D-equilateral
+    triangles, LN elements fold far more often on strongly anisotropic faces).  Where
+    the curvature is undefined (or the face is flat), the first fundamental form is used.
+    Also the face area and size.
+    """
+
+    def __init__(self, face, n: int = 9, aspect: float = 6.0):
         u0, u1, v0, v1 = face.uv_bounds
         g = (np.arange(n) + 0.5) / n
         uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
@@ -72,20 +82,32 @@ class FaceMetric:
         inside = face.inside(uv)
         uv_in = uv[inside] if inside.sum() >= 3 else uv
         p, su, sv = face.eval(uv_in)
-        E, Fm, G = (su * su).sum(1), (su * sv).sum(1), (sv * sv).sum(1)
-        ok = (E > 0) & (G > 0) & (E * G - Fm * Fm > 1e-12 * E * G)
-        if ok.sum() >= 1:
-            M = np.array([[E[ok].mean(), Fm[ok].mean()], [Fm[ok].mean(), G[ok].mean()]])
-        else:
-            M = np.eye(2)
+        first, second = face.fundamental_forms(uv_in)
+        det1 = np.linalg.det(first)
+        ok = (det1 > 1e-12 * np.einsum("mii->m", first) ** 2) & np.isfinite(second).all((1, 2))
+        M = None
+        if ok.any():
+            S = np.linalg.solve(first[ok], second[ok])  # shape operators
+            w, V = np.linalg.eig(S)
+            w, V = np.abs(np.real(w)), np.real(V)
+            kmax = float(np.percentile(w.max(axis=1), 90))
+            if kmax > 0 and np.isfinite(kmax):
+                a = np.maximum(w, kmax / aspect**2) / kmax
+                Mi = first[ok] @ V @ (a[:, :, None] * np.linalg.inv(V))
+                Mi = 0.5 * (Mi + np.transpose(Mi, (0, 2, 1)))
+                M = Mi.mean(axis=0)
+        if M is None:
+            M = first[ok].mean(axis=0) if ok.any() else np.eye(2)
         try:
             L = np.linalg.cholesky(M)
         except np.linalg.LinAlgError:
-            L = np.diag(np.sqrt(np.maximum(np.diag(M), 1e-300)))
+            L = np.diag(np.sqrt(np.maximum(np.abs(np.diag(M)), 1e-300)))
         self.A = L.T  # X = A @ uv
         cell = (u1 - u0) * (v1 - v0) / (n * n)
         self.area = float(np.linalg.norm(np.cross(su, sv), axis=1).mean() * cell * n * n
                           * inside.mean())
+        self.metric_area = float(abs(np.linalg.det(self.A)) * (u1 - u0) * (v1 - v0)
+                                 * inside.mean())
         self.size = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0))) if len(p) > 1 else 0.0
 
     def to_x(self, uv):
@@ -156,16 +178,21 @@ class ConversionMesh:
                 if not c.degenerate:
                     by_edge[e].append((k, c))
         for e, occ in by_edge.items():
-            k0, c0 = occ[0]
+            # segments: the most of (metric length / h) over the faces along the edge,
+            # spaced evenly in the metric of the face that needs the most
             s = np.linspace(0.0, 1.0, 33)
-            ts = c0.t0 + (c0.t1 - c0.t0) * s
-            p, _, _ = self.faces[k0].eval(c0.uv(ts))
-            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-            length = arc[-1]
-            h = min(h_face[k] for k, _ in occ)
-            n = max(2, int(np.ceil(length / max(h, 1e-300)))) if length > 0 else 2
-            if length > 0:
-                params = np.interp(np.linspace(0.0, length, n + 1), arc, ts)
+            best = None
+            for k, c in occ:
+                ts = c.t0 + (c.t1 - c.t0) * s
+                x = self.metrics[k].to_x(c.uv(ts))
+                arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))])
+                need = arc[-1] / max(h_face[k], 1e-300)
+                if best is None or need > best[0]:
+                    best = (need, arc, ts, c)
+            need, arc, ts, c0 = best
+            n = max(2, int(np.ceil(need))) if arc[-1] > 0 else 2
+            if arc[-1] > 0:
+                params = np.interp(np.linspace(0.0, arc[-1], n + 1), arc, ts)
             else:
                 params = np.linspace(c0.t0, c0.t1, n + 1)
             params[0], params[-1] = c0.t0, c0.t1

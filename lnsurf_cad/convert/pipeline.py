@@ -59,8 +59,8 @@ def _initial_spacing(face, metric, info, tol, divisions):
 
 
 def _spacing_for_count(metrics, faces, n_target):
-    """Uniform spacing giving about ``n_target`` triangles over all faces."""
-    area = sum(max(m.area, 1e-300) for m in metrics)
+    """Uniform spacing (mesh metric) giving about ``n_target`` triangles over all faces."""
+    area = sum(max(m.metric_area, 1e-300) for m in metrics)
     h = float(np.sqrt(4 * area / (np.sqrt(3) * max(n_target, 1))))
     return [h for _ in faces]
 
@@ -129,7 +129,7 @@ def convert(
     tol: float,
     *,
     angle_tol: float | None = None,
-    g1_angle: float = np.radians(1.0),
+    g1_angle: float = np.radians(0.05),
     max_elements: int = 60000,
     max_face_elements: int = 10000,
     max_rounds: int = 10,

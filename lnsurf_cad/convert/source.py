@@ -76,6 +76,22 @@ class FaceSource:
         """(M, 2) -> Gaussian curvature (M,), NaN where undefined."""
         raise NotImplementedError
 
+    def fundamental_forms(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, 2) -> first and second fundamental forms in (u, v), two (M, 2, 2) arrays
+        (second derivatives by central differences of :meth:`eval` unless overridden)."""
+        uv = np.asarray(uv, float).reshape(-1, 2)
+        u0, u1, v0, v1 = self.uv_bounds
+        h = 1e-4 * np.array([max(u1 - u0, 1e-300), max(v1 - v0, 1e-300)])
+        _, su, sv = self.eval(uv)
+        _, su_p, sv_p = self.eval(uv + [h[0], 0.0])
+        _, su_m, sv_m = self.eval(uv - [h[0], 0.0])
+        _, su_q, sv_q = self.eval(uv + [0.0, h[1]])
+        _, su_n, sv_n = self.eval(uv - [0.0, h[1]])
+        suu = (su_p - su_m) / (2 * h[0])
+        svv = (sv_q - sv_n) / (2 * h[1])
+        suv = 0.5 * ((su_q - su_n) / (2 * h[1]) + (sv_p - sv_m) / (2 * h[0]))
+        return _forms(su, sv, suu, suv, svv)
+
     def inside(self, uv: np.ndarray) -> np.ndarray:
         """(M, 2) -> bool (M,): the parameter is inside the trimmed face (or on its border)."""
         u0, u1, v0, v1 = self.uv_bounds
@@ -93,6 +109,19 @@ class FaceSource:
         points of the surface deviation stay in here, not inside the trims, since the
         border of the face is measured separately (boundary deviation)."""
         return self.uv_bounds
+
+
+def _forms(su, sv, suu, suv, svv):
+    n = _unit_rows(np.cross(su, sv))
+    first = np.empty((len(su), 2, 2))
+    first[:, 0, 0] = (su * su).sum(1)
+    first[:, 0, 1] = first[:, 1, 0] = (su * sv).sum(1)
+    first[:, 1, 1] = (sv * sv).sum(1)
+    second = np.empty_like(first)
+    second[:, 0, 0] = (suu * n).sum(1)
+    second[:, 0, 1] = second[:, 1, 0] = (suv * n).sum(1)
+    second[:, 1, 1] = (svv * n).sum(1)
+    return first, second
 
 
 def _unit_rows(x: np.ndarray) -> np.ndarray:

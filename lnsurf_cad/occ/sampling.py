@@ -239,6 +239,21 @@ class OccFace(FaceSource):
         self.seconds += time.perf_counter() - t
         return out
 
+    def fundamental_forms(self, uv):
+        from lnsurf_cad.convert.source import _forms
+
+        t = time.perf_counter()
+        uv = np.asarray(uv, float).reshape(-1, 2)
+        p, d1u, d1v, d2u, d2v, d2uv = gp_Pnt(), gp_Vec(), gp_Vec(), gp_Vec(), gp_Vec(), gp_Vec()
+        rows = []
+        d2 = self.surface.D2
+        for u, v in uv.tolist():
+            d2(u, v, p, d1u, d1v, d2u, d2v, d2uv)
+            rows.append(d1u.Coord() + d1v.Coord() + d2u.Coord() + d2uv.Coord() + d2v.Coord())
+        a = np.array(rows, float).reshape(-1, 15)
+        self.seconds += time.perf_counter() - t
+        return _forms(a[:, 0:3], a[:, 3:6], a[:, 6:9], a[:, 9:12], a[:, 12:15])
+
     def inside(self, uv):
         t = time.perf_counter()
         if self._classifier is None:
