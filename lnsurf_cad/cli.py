@@ -66,7 +66,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _extensions():
-    """Optional command modules (previews and reports) that plug into the parser."""
+    """Command modules that plug into the parser: previews and reports, and ``convert``."""
     mods = []
     try:
         from .preview import cli as preview_cli
@@ -74,6 +74,9 @@ def _extensions():
         mods.append(preview_cli)
     except ImportError:
         pass
+    from .convert import cli as convert_cli  # core-only until a STEP/BREP file is read
+
+    mods.append(convert_cli)
     return mods
 
 

@@ -40,13 +40,14 @@ class CurvatureInfo:
     radius: float = float("inf")
 
     def describe(self) -> str:
-        return (f"{self.kind} (K·L² from {self.k_min:.3g} to {self.k_max:.3g}, "
+        return (f"K·L² from {self.k_min:.3g} to {self.k_max:.3g}, "
                 f"{100 * self.parabolic_fraction:.0f}% of {self.samples} samples with "
-                f"|K|·L² < {PARABOLIC_EPS:g})")
+                f"|K|·L² < {PARABOLIC_EPS:g}")
 
 
 def classify(face, n: int = 15, eps: float = PARABOLIC_EPS) -> CurvatureInfo:
-    """Classify a face source by its Gaussian curvature at an n × n grid inside it."""
+    """Classify a face source by its Gaussian curvature at an n × n grid inside it and at
+    7 points on every border curve."""
     u0, u1, v0, v1 = face.uv_bounds
     g = (np.arange(n) + 0.5) / n
     uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
@@ -58,6 +59,11 @@ def classify(face, n: int = 15, eps: float = PARABOLIC_EPS) -> CurvatureInfo:
         uv = uv.reshape(-1, 2)
         inside = face.inside(uv)
     uv = uv[inside] if inside.any() else uv
+    # and on the border (a parabolic border line, like the top circle of a torus half)
+    border = [b.uv(b.t0 + (b.t1 - b.t0) * (np.arange(7) + 0.5) / 7)
+              for b in face.boundary if not b.degenerate]
+    if border:
+        uv = np.concatenate([uv] + border)
     p, _, _ = face.eval(uv)
     size = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0))) if len(p) > 1 else 0.0
     K = np.asarray(face.curvature(uv), float)

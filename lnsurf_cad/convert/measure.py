@@ -20,7 +20,7 @@ and the OCCT adapter has an independent check (``GeomAPI_ProjectPointOnSurf``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -29,7 +29,7 @@ from ..bernstein import idx, tri_basis, tri_indices
 _GN_ITER = 8
 
 
-@lru_cache(maxsize=None)
+@cache
 def sample_betas(level: int = 1) -> np.ndarray:
     """Barycentric sample positions in a macro element (corners excluded: they are exact).
 
@@ -74,7 +74,7 @@ def _sub_patch(beta):
     return l, np.clip(rst, 0.0, 1.0)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _partials4():
     """(3, 10, 15): ∂/∂r, ∂/∂s, ∂/∂t of a quartic in homogeneous Bernstein form."""
     lo = tri_indices(3)
@@ -150,6 +150,11 @@ def project_to_face(face, x, uv0, tol_uv=1e-10):
 
 
 def _gn_ln(surface, elem, beta, p):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _gn_ln_steps(surface, elem, beta, p)
+
+
+def _gn_ln_steps(surface, elem, beta, p):
     for _ in range(_GN_ITER):
         x, _, d1, d2 = ln_points(surface, elem, beta, derivatives=True)
         r = p - x
@@ -160,6 +165,8 @@ def _gn_ln(surface, elem, beta, p):
         s1 = (c * g1 - b * g2) / det
         s2 = (a * g2 - b * g1) / det
         s1, s2 = np.clip(s1, -0.5, 0.5), np.clip(s2, -0.5, 0.5)
+        s1 = np.where(np.isfinite(s1), s1, 0.0)
+        s2 = np.where(np.isfinite(s2), s2, 0.0)
         beta = beta + np.stack([-s1 - s2, s1, s2], axis=1)
         beta = np.clip(beta, 0.0, None)
         beta /= beta.sum(axis=1, keepdims=True)
@@ -179,30 +186,49 @@ def element_neighbours(surface) -> np.ndarray:
     return np.where(other[..., 0] == me, other[..., 1], other[..., 0])
 
 
-def project_to_ln(surface, elem, beta0, p, neighbours=None):
+def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3):
     """Closest points to p (M, 3) on the LN macro elements ``elem`` (Gauss–Newton over the
-    element's barycentric coordinates, clamped to the element; where it stops on an edge,
-    it continues once in the element across that edge).  Returns (β, distances)."""
+    element's barycentric coordinates, clamped to the element; where it stops on an edge
+    or a corner, it continues in the elements across those edges, up to ``walks`` times).
+    Returns (β, distances) (β in the element where the best point was found)."""
+    elem = np.asarray(elem).copy()
     beta, d = _gn_ln(surface, elem, np.array(beta0, float, copy=True), p)
     if neighbours is None:
         return beta, d
-    on = beta <= 1e-12
-    i = np.argmax(on, axis=1)
-    walk = on.any(axis=1)
-    nb = np.where(walk, neighbours[elem, i], -1)
-    w = np.nonzero(nb >= 0)[0]
-    if not len(w):
-        return beta, d
     F = surface.faces
-    t, t2, ii = elem[w], nb[w], i[w]
-    start = np.zeros((len(w), 3))
-    for off in (1, 2):  # the two corners of the shared edge keep their weights
-        v = F[t, (ii + off) % 3]
-        pos = np.argmax(F[t2] == v[:, None], axis=1)
-        start[np.arange(len(w)), pos] = beta[w, (ii + off) % 3]
-    start /= np.maximum(start.sum(axis=1, keepdims=True), 1e-300)
-    _, d2 = _gn_ln(surface, t2, start, p[w])
-    d[w] = np.minimum(d[w], d2)
+    for _ in range(walks):
+        on = beta <= 1e-12
+        cand_w, cand_t2, cand_start = [], [], []
+        for i in range(3):
+            w = np.nonzero(on[:, i] & (neighbours[elem, i] >= 0))[0]
+            if not len(w):
+                continue
+            t, t2 = elem[w], neighbours[elem[w], i]
+            start = np.zeros((len(w), 3))
+            for off in (1, 2):  # the two corners of the shared edge keep their weights
+                v = F[t, (i + off) % 3]
+                pos = np.argmax(F[t2] == v[:, None], axis=1)
+                start[np.arange(len(w)), pos] = beta[w, (i + off) % 3]
+            start /= np.maximum(start.sum(axis=1, keepdims=True), 1e-300)
+            cand_w.append(w)
+            cand_t2.append(t2)
+            cand_start.append(start)
+        if not cand_w:
+            break
+        w = np.concatenate(cand_w)
+        t2 = np.concatenate(cand_t2)
+        b2, d2 = _gn_ln(surface, t2, np.concatenate(cand_start), p[w])
+        better = d2 < d[w] - 1e-15
+        if not better.any():
+            break
+        # keep the best candidate per point
+        order = np.argsort(d2)
+        seen = np.zeros(len(p), bool)
+        for j in order[better[order]]:
+            q = w[j]
+            if not seen[q] and d2[j] < d[q]:
+                seen[q] = True
+                d[q], beta[q], elem[q] = d2[j], b2[j], t2[j]
     return beta, d
 
 
@@ -315,4 +341,8 @@ def measure(surface, faces, elem_face, elem_uv, level: int = 1, elements=None) -
         p, _, _ = face.eval(uv0)
         _, d2 = project_to_ln(surface, elem, beta, p, nbrs)
         f2ln[els] = d2.reshape(-1, K).max(axis=1)
+    bad = ~np.isfinite(ln2f) | ~np.isfinite(f2ln)  # diverged projections: no figure
+    ln2f[bad] = np.inf
+    f2ln[bad] = np.inf
+    ang[~np.isfinite(ang)] = np.pi
     return Deviation(ln2f, f2ln, ang, K)

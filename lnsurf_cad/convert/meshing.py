@@ -366,19 +366,20 @@ class ConversionMesh:
                     self._split_segment(k, ident, ta, tb)
             if missing:
                 continue
-            if _attempt < 8 and self._improve(k, x, simp, bnd):
+            cen_in = face.inside(uv[simp].mean(axis=1))
+            if _attempt < 8 and self._improve(k, x, simp[cen_in], bnd):
                 continue  # points were added: triangulate again
             break
         if missing:
             self.notes.append(f"{face.name}: {len(missing)} boundary segment(s) not recovered")
         a, b, c = x[simp[:, 0]], x[simp[:, 1]], x[simp[:, 2]]
-        area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+        area2 = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                 - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
         neg = area2 < 0
         simp[neg] = simp[neg][:, ::-1]
         scale = max(self.h[k] if self.h else 1.0, 1e-300)
         simp = simp[np.abs(area2) > 1e-10 * scale * scale]
-        cen = uv[simp].mean(axis=1)
-        simp = simp[face.inside(cen)]
+        simp = simp[face.inside(uv[simp].mean(axis=1))]
         if face.sign < 0:
             simp = simp[:, ::-1]
         nb = len(bnd["uv"])
@@ -414,9 +415,9 @@ class ConversionMesh:
                  + c[:, 0] * (a[:, 1] - b[:, 1]))
         ok = np.abs(d) > 1e-300
         a2, b2, c2 = (a * a).sum(1), (b * b).sum(1), (c * c).sum(1)
-        cc = np.stack([(a2 * (b[:, 1] - c[:, 1]) + b2 * (c[:, 1] - a[:, 1]) + c2 * (a[:, 1] - b[:, 1])),
-                       (a2 * (c[:, 0] - b[:, 0]) + b2 * (a[:, 0] - c[:, 0]) + c2 * (b[:, 0] - a[:, 0]))],
-                      1) / np.where(ok, d, 1.0)[:, None]
+        cx = a2 * (b[:, 1] - c[:, 1]) + b2 * (c[:, 1] - a[:, 1]) + c2 * (a[:, 1] - b[:, 1])
+        cy = a2 * (c[:, 0] - b[:, 0]) + b2 * (a[:, 0] - c[:, 0]) + c2 * (b[:, 0] - a[:, 0])
+        cc = np.stack([cx, cy], 1) / np.where(ok, d, 1.0)[:, None]
         cc = cc[ok]
         lmin = ln[bad][ok].min(axis=1)
         if not len(cc):
@@ -429,6 +430,14 @@ class ConversionMesh:
         if not len(cc):
             return False
         cc, lmin = _spread(cc, lmin, 0.5)
+        cuv = met.to_uv(cc)
+        u0, u1, v0, v1 = face.uv_bounds
+        inside = (cuv[:, 0] > u0) & (cuv[:, 0] < u1) & (cuv[:, 1] > v0) & (cuv[:, 1] < v1)
+        if inside.any():  # only centres that would become points
+            inside[inside] = face.inside(cuv[inside])
+        cc, lmin = cc[inside], lmin[inside]
+        if not len(cc):
+            return False
         # encroached boundary segments are split instead
         segs = bnd["segs"]
         sa = x[[s[0] for s in segs]]
@@ -448,10 +457,8 @@ class ConversionMesh:
             _a, _b, ident, ta, tb = segs[j]
             self._split_segment(k, ident, ta, tb)
             changed = True
-        uv = met.to_uv(cc[free]) if free.any() else np.zeros((0, 2))
-        if len(uv):
-            uv = uv[face.inside(uv)]
-            changed |= self._add_interior(k, uv) > 0
+        if free.any():
+            changed |= self._add_interior(k, met.to_uv(cc[free])) > 0
         return changed
 
     def _face_edges(self, k):

@@ -9,10 +9,14 @@ Pipeline (Jüttler–Sampoli, Section 5.5: "approximately converting any given s
 2. **Sample and triangulate** the other faces into one mesh with exact points and
    normals (:mod:`.meshing`); shared G¹ edges give shared vertices.
 3. **Build** the LN surface (:func:`lnsurf_cad.interpolate`, with the fold repairs).
-4. **Measure** the deviation per element in both directions and the normal angle
-   (:mod:`.measure`), and **refine** (longest-edge bisection) the elements above the
-   tolerance and the folded ones; repeat until every element is within the tolerance,
-   or a face reaches its element limit, or the round limit.
+4. **Measure** the deviation per element in both directions, the border deviation and
+   the normal angle (:mod:`.measure`), and **refine** the elements above the tolerance
+   and the folded ones (new points on a sub-grid of each, then Delaunay again); repeat
+   until every element is within the tolerance, or a face reaches its element limit, the
+   round limit or the time limit.  The fold repairs of the construction (centre normal,
+   normal lengths; ``ln-regularity.md``) are switched on once only a few folds are left,
+   since they are costly; a face whose elements keep folding (a third of them for three
+   rounds: near-parabolic data) drops out early.
 5. **Decide per face**: a face is converted when all its elements are regular, within
    the tolerance (measured again with denser samples) and have linearly independent
    vertex normals (so the exact offset of Section 5 exists).  Otherwise it is kept as it
@@ -183,11 +187,15 @@ def convert(
         rep = FaceReport(index=f.index, name=f.name, kind=f.kind, curvature=info)
         if info.kind == "parabolic":
             rep.status, rep.reason = "kept", (
-                f"parabolic everywhere ({info.describe()}): an LN patch with a parabolic point "
-                "is parabolic everywhere and has no exact offset (Jüttler–Sampoli, Remark 1 in "
-                "Section 4.3)")
+                f"parabolic everywhere ({info.describe()}; planar, cylindrical, ruled or "
+                "developable): an LN patch with a parabolic point is parabolic everywhere and "
+                "has no exact offset (Jüttler–Sampoli, Section 4.3, Remark 1)")
         elif keep_analytic and f.kind in ANALYTIC:
             rep.status, rep.reason = "kept", f"analytic {f.kind}: kept (its offset is exact)"
+        elif f.kind in ANALYTIC and info.kind in ("mixed", "partly parabolic"):
+            rep.status, rep.reason = "kept", (
+                f"analytic {f.kind} with parabolic points ({info.kind}: {info.describe()}): "
+                "kept, since its offset is an exact analytic surface already")
         else:
             candidates.append(len(reports))
         reports.append(rep)
@@ -229,6 +237,8 @@ def convert(
     fold_rounds = 0
     repair_rounds = 0
     fold_history: dict[int, int] = {}
+    fold_share: dict[int, list] = {}
+    attempts: dict[int, tuple] = {}
     problem_rounds = 0
     timed_out = False
     while rounds <= max_rounds:
@@ -257,6 +267,9 @@ def convert(
                 for t in np.nonzero(bad)[0]:
                     dropped.setdefault(int(tf[t]), why[int(t)])
             continue
+        if rounds and time_limit is not None and time.perf_counter() - t_all > time_limit:
+            timed_out = True
+            break
         rounds += 1
         t0 = time.perf_counter()
         try:
@@ -289,6 +302,19 @@ def convert(
             fold_history[k] = fold_history.get(k, 0) + 1 if (repair and fcount[k]) else 0
             if fold_history[k] >= 5:
                 limit_hit.add(k)
+            # a third of the elements folded for three rounds, not halving: near-parabolic
+            # data that refinement does not fix (it multiplies the folds); the face drops
+            # out, so that it costs no repairs
+            frac = fcount[k] / max(counts[k], 1)
+            sh = fold_share.setdefault(k, [])
+            sh.append(frac)
+            if len(sh) >= 3 and min(sh[-3:]) >= 0.3 and sh[-1] >= 0.5 * sh[-3]:
+                sel = tf == k
+                dropped[k] = (
+                    f"{int(fcount[k])} of {int(counts[k])} LN elements fold and refining does "
+                    f"not remove the folds ({reports[candidates[k]].curvature.kind} "
+                    "curvature: parabolic or near-parabolic points)")
+                attempts[k] = (int(counts[k]), float(err[sel].max()))
         capped = np.isin(tf, list(limit_hit))
         over &= ~capped
         folded_open = folded & ~capped
@@ -298,7 +324,8 @@ def convert(
         if not over.any():
             if not folded_open.any():
                 break
-            if not repair and (fold_rounds >= 2 or folded.mean() < 0.01):
+            few = folded_open.sum() <= max(50, 0.05 * len(F))
+            if not repair and (few or fold_rounds >= 6):
                 repair = True  # few folds left, all else within tolerance: repair them
                 continue
         if len(F) >= max_elements:
@@ -364,7 +391,11 @@ def convert(
             final_faces.append(k)
     for k, why in dropped.items():
         r = reports[candidates[k]]
-        r.status, r.reason = "kept", f"cannot build LN elements: {why}"
+        if k in attempts:
+            r.status, r.reason = "kept", why
+            r.elements, r.max_deviation = attempts[k]
+        else:
+            r.status, r.reason = "kept", f"cannot build LN elements: {why}"
 
     if final_faces and set(final_faces) != set(keep_faces):
         # rebuild without the faces that fall back (their shared vertices now take the

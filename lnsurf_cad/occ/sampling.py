@@ -34,8 +34,16 @@ from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
 from OCP.GeomLib import GeomLib_IsPlanarSurface
 from OCP.GeomLProp import GeomLProp_SLProps
 from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Trsf, gp_Vec
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_FORWARD, TopAbs_IN, TopAbs_ON
-from OCP.TopAbs import TopAbs_REVERSED, TopAbs_VERTEX, TopAbs_WIRE
+from OCP.TopAbs import (
+    TopAbs_EDGE,
+    TopAbs_FACE,
+    TopAbs_FORWARD,
+    TopAbs_IN,
+    TopAbs_ON,
+    TopAbs_REVERSED,
+    TopAbs_VERTEX,
+    TopAbs_WIRE,
+)
 from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Face, TopoDS_Shape
 from OCP.TopTools import TopTools_IndexedMapOfShape
@@ -263,7 +271,11 @@ class OccFace(FaceSource):
         uv = np.asarray(uv, float).reshape(-1, 2)
         cl = self._classifier
         out = np.empty(len(uv), bool)
+        finite = np.isfinite(uv).all(axis=1)  # OCCT's classifier does not return on inf
         for i, (u, v) in enumerate(uv.tolist()):
+            if not finite[i]:
+                out[i] = False
+                continue
             s = cl.Perform(gp_Pnt2d(u, v))
             out[i] = s == TopAbs_IN or s == TopAbs_ON
         self.seconds += time.perf_counter() - t
@@ -422,3 +434,80 @@ def make_compound(shapes) -> TopoDS_Compound:
 def is_valid(shape) -> bool:
     """``BRepCheck_Analyzer`` validity."""
     return bool(BRepCheck_Analyzer(shape).IsValid())
+
+
+# --------------------------------------------------------------------------- example faces
+# Small analytic faces built with OCCT, for tests, benchmarks and documentation.
+
+
+def torus_patch_face(R: float = 10.0, r: float = 3.0, tube=(-60.0, 60.0), sweep=90.0):
+    """The outer (elliptic) part of a torus: tube angles ``tube`` (degrees, |v| < 90 keeps
+    K > 0), swept by ``sweep`` degrees (``BRepPrimAPI_MakeTorus``)."""
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeTorus
+
+    mk = BRepPrimAPI_MakeTorus(R, r, np.radians(tube[0]), np.radians(tube[1]), np.radians(sweep))
+    faces = [f for f in shape_faces(mk.Shape())
+             if BRepAdaptor_Surface(f).GetType() == GeomAbs_SurfaceType.GeomAbs_Torus]
+    return max(faces, key=_face_area)
+
+
+def ellipsoid_face(a: float = 4.0, c: float = 7.0, arc=(25.0, 155.0), sweep=120.0):
+    """A face of a spheroid: the arc (degrees, from the axis) of the ellipse with semi-axes
+    c (along z, the axis) and a, revolved by ``sweep`` degrees about z
+    (``GC_MakeArcOfEllipse`` + ``BRepPrimAPI_MakeRevol``); no poles."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeRevol
+    from OCP.GC import GC_MakeArcOfEllipse
+    from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Elips
+
+    # ellipse in the xz plane: major radius c along z, minor a along x
+    el = gp_Elips(gp_Ax2(gp_Pnt(0, 0, 0), gp_Dir(0, -1, 0), gp_Dir(0, 0, 1)), c, a)
+    arc_c = GC_MakeArcOfEllipse(el, np.radians(arc[0]), np.radians(arc[1]), True).Value()
+    edge = BRepBuilderAPI_MakeEdge(arc_c).Edge()
+    rev = BRepPrimAPI_MakeRevol(edge, gp_Ax1(gp_Pnt(0, 0, 0), gp_Dir(0, 0, 1)),
+                                np.radians(sweep)).Shape()
+    return shape_faces(rev)[0]
+
+
+def bspline_bump_face(size: float = 10.0, height: float = 2.0, n: int = 6, trim: bool = False):
+    """A bicubic B-spline dome over [-size/2, size/2]² (poles on the paraboloid
+    z = height·(1 - 2(x² + y²)/size²), so K > 0 everywhere); with ``trim``, the face is
+    trimmed by a circle of diameter 0.8·size (its pcurve is a B-spline)."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeWire
+    from OCP.BRepLib import BRepLib
+    from OCP.Geom import Geom_BSplineSurface
+    from OCP.Geom2d import Geom2d_Circle
+    from OCP.gp import gp_Ax2d, gp_Dir2d
+    from OCP.TColgp import TColgp_Array2OfPnt
+    from OCP.TColStd import TColStd_Array1OfInteger, TColStd_Array1OfReal
+
+    xs = np.linspace(-size / 2, size / 2, n)
+    poles = TColgp_Array2OfPnt(1, n, 1, n)
+    for i, x in enumerate(xs):
+        for j, y in enumerate(xs):
+            z = height * (1 - 2 * (x * x + y * y) / size**2)
+            poles.SetValue(i + 1, j + 1, gp_Pnt(float(x), float(y), float(z)))
+    inner = n - 3  # clamped cubic: n poles, n - 2 distinct knots
+    knots = TColStd_Array1OfReal(1, inner + 1)
+    mults = TColStd_Array1OfInteger(1, inner + 1)
+    for i in range(inner + 1):
+        knots.SetValue(i + 1, i / inner)
+        mults.SetValue(i + 1, 4 if i in (0, inner) else 1)
+    srf = Geom_BSplineSurface(poles, knots, knots, mults, mults, 3, 3)
+    if not trim:
+        return BRepBuilderAPI_MakeFace(srf, 1e-7).Face()
+    circ = Geom2d_Circle(gp_Ax2d(gp_Pnt2d(0.5, 0.5), gp_Dir2d(1, 0)), 0.4)
+    e = BRepBuilderAPI_MakeEdge(circ, srf).Edge()
+    w = BRepBuilderAPI_MakeWire(e).Wire()
+    face = BRepBuilderAPI_MakeFace(srf, w, True).Face()
+    BRepLib.BuildCurves3d_s(face)
+    return face
+
+
+def _face_area(face) -> float:
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    g = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(face, g)
+    return g.Mass()

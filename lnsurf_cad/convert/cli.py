@@ -1,0 +1,221 @@
+"""``lnsurf-cad convert``: CAD faces (STEP/BREP) → LN surfaces within a tolerance → STEP.
+
+    lnsurf-cad convert part.step -o part-ln.step --tol 0.01 [--offset D ...] [--faces 3,7]
+
+Writes one STEP file with the body ``base`` (the LN surface of the converted faces, plus
+the faces kept as they are) and one body ``offset D`` per distance (the exact rational
+offsets of the LN surface, plus the offsets of the kept faces: translated planes and
+OCCT's analytic offsets, exact; OCCT's procedural offset for kept free-form faces).
+Prints, per face, what happened: elements, max deviation, normal angle, time — or why it
+was kept.  Register with :func:`register` (``set_defaults(handler=run)``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from ..errors import ConstructionError, InputError
+
+
+def register(subparsers) -> None:
+    """Add the ``convert`` command to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "convert",
+        help="convert the faces of a STEP/BREP file to LN surfaces (exact offsets)",
+        description="Sample the faces of a STEP or BREP file with exact normals, convert them "
+        "to G1 LN spline surfaces within a tolerance (adaptive refinement, deviation measured "
+        "both ways), and write them and their exact rational offsets to STEP.  Faces that LN "
+        "patches cannot represent (parabolic: planes, cylinders, developables) are kept as "
+        "they are, with their exact analytic offsets where OCCT has them.",
+    )
+    p.add_argument("input", help="STEP (.step/.stp) or BREP (.brep/.brp) file")
+    p.add_argument("-o", "--output", required=True, help="output STEP file")
+    p.add_argument("--tol", type=float, required=True,
+                   help="maximum deviation from the faces (model units), both directions")
+    p.add_argument("--offset", type=float, action="append", default=[], metavar="D",
+                   help="also write the offset at distance D along the face normals; repeat")
+    p.add_argument("--faces", default=None, metavar="LIST",
+                   help="face numbers to convert (0-based, exploration order), e.g. 3,7 or 0-5")
+    p.add_argument("--angle-tol", type=float, default=None, metavar="DEG",
+                   help="also refine until the normal angle is below DEG degrees")
+    p.add_argument("--g1-angle", type=float, default=0.05, metavar="DEG",
+                   help="merge shared edges whose face normals differ by at most DEG degrees "
+                   "(G1 in the result; default 0.05)")
+    p.add_argument("--max-elements", type=int, default=60000, metavar="N",
+                   help="limit on LN elements in all (default 60000)")
+    p.add_argument("--max-face-elements", type=int, default=10000, metavar="N",
+                   help="limit on LN elements per face (default 10000)")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="stop refining after S seconds (faces not within --tol are kept)")
+    p.add_argument("--keep-analytic", action="store_true",
+                   help="keep planes, cylinders, cones, spheres and tori as they are")
+    p.add_argument("--window", default=None, metavar="U0,U1,V0,V1",
+                   help="convert only this part of the (single) selected face: fractions of "
+                   "its uv bounds, e.g. 0.4,0.5,0.4,0.5")
+    p.add_argument("--strict", action="store_true",
+                   help="fail (exit 2) unless every selected face is converted")
+    p.add_argument("--schema", default="AP214", choices=["AP214", "AP242"],
+                   help="STEP application protocol (default AP214)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no summary")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    p.set_defaults(handler=run)
+
+
+def parse_faces(text: str | None) -> list[int] | None:
+    """``"3,7"`` / ``"0-5,9"`` → face numbers (None for all)."""
+    if text is None:
+        return None
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if "-" in part:
+                a, b = (int(x) for x in part.split("-", 1))
+                if b < a:
+                    raise ValueError
+                out.extend(range(a, b + 1))
+            else:
+                out.append(int(part))
+        except ValueError:
+            raise InputError(
+                f"--faces: {part!r} is not a face number or range (e.g. 3,7 or 0-5)"
+            ) from None
+    if not out:
+        raise InputError("--faces: no face numbers given")
+    if min(out) < 0:
+        raise InputError(f"--faces: face numbers start at 0, got {min(out)}")
+    return sorted(set(out))
+
+
+def _window(text: str):
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 4 or not (0 <= vals[0] < vals[1] <= 1 and 0 <= vals[2] < vals[3] <= 1):
+        raise InputError("--window: give U0,U1,V0,V1 with 0 <= U0 < U1 <= 1 and 0 <= V0 < V1 <= 1")
+    return (vals[0], vals[1]), (vals[2], vals[3])
+
+
+def run(args) -> int:
+    """Handler of ``lnsurf-cad convert``; returns the exit status."""
+    from pathlib import Path
+
+    from ..occ import build_shell, write_step
+    from ..occ.sampling import (
+        OccShape,
+        face_window,
+        make_compound,
+        offset_face_error,
+        offset_kept_face,
+        read_shape,
+        shape_faces,
+    )
+    from .pipeline import convert
+
+    if not (args.tol > 0 and np.isfinite(args.tol)):
+        raise InputError(f"--tol must be a positive number, got {args.tol}")
+    out = Path(args.output)
+    if out.suffix.lower() not in (".step", ".stp"):
+        raise InputError(f"{out}: the output must be a .step or .stp file")
+    times: dict[str, float] = {}
+    t = time.perf_counter()
+    shape = read_shape(args.input)
+    faces = parse_faces(args.faces)
+    label = Path(args.input).name
+    if args.window:
+        if faces is None or len(faces) != 1:
+            raise InputError("--window needs exactly one face in --faces")
+        all_faces = shape_faces(shape)
+        if faces[0] >= len(all_faces):
+            raise InputError(
+                f"{label}: face {faces[0]} does not exist (faces 0-{len(all_faces) - 1})")
+        u, v = _window(args.window)
+        src = OccShape(face_window(all_faces[faces[0]], u, v), label=label)
+        src.faces[0].index = faces[0]
+        src.faces[0].name = f"face {faces[0]} window ({src.faces[0].kind})"
+    else:
+        src = OccShape(shape, faces, label)
+    times["read"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    res = convert(
+        src, args.tol,
+        angle_tol=None if args.angle_tol is None else np.radians(args.angle_tol),
+        g1_angle=np.radians(args.g1_angle),
+        max_elements=args.max_elements, max_face_elements=args.max_face_elements,
+        time_limit=args.time_limit, keep_analytic=args.keep_analytic,
+    )
+    times["convert"] = time.perf_counter() - t
+    if not res.converted:
+        why = "; ".join(f"face {r.index}: {r.reason}" for r in res.faces[:4])
+        more = f"; and {len(res.faces) - 4} more" if len(res.faces) > 4 else ""
+        raise ConstructionError(f"{label}: no face can be converted to LN form — {why}{more}")
+    if args.strict and res.kept:
+        why = "; ".join(f"face {r.index}: {r.reason}" for r in res.kept[:4])
+        raise ConstructionError(
+            f"{label}: {len(res.kept)} face(s) not converted (--strict) — {why}")
+
+    kept = [(r, f) for r, f in zip(res.faces, src.faces, strict=True) if not r.converted]
+    t = time.perf_counter()
+    base = build_shell(res.to_shell_description("base"))
+    bodies = [("base", make_compound([base] + [f.face for _, f in kept]) if kept else base)]
+    times["occt"] = time.perf_counter() - t
+    offsets = []
+    if args.offset:
+        from ..ln.offset import forward_error
+
+        t = time.perf_counter()
+        fam = res.offset_family()
+        times["offset family"] = time.perf_counter() - t
+        for d in args.offset:
+            t = time.perf_counter()
+            off = fam.at(d)
+            shell = build_shell(off.to_shell_description(f"offset {d:g}"))
+            parts, fallbacks = [shell], []
+            for r, f in kept:
+                s, how = offset_kept_face(f, d)
+                err = offset_face_error(f, s, d) if s is not None else float("nan")
+                fallbacks.append((r.index, how, err))
+                parts.append(s)
+            bodies.append((f"offset {d:g}", make_compound(parts) if kept else shell))
+            offsets.append((d, forward_error(off)[1], len(off.self_intersections()), fallbacks))
+            times[f"offset {d:g}"] = time.perf_counter() - t
+    t = time.perf_counter()
+    write_step(bodies, out, schema=args.schema)
+    times["step"] = time.perf_counter() - t
+    if not args.quiet:
+        _summary(args, label, res, offsets, times, out)
+    return 0
+
+
+def _summary(args, label, res, offsets, times, out) -> None:
+    o = sys.stdout
+    n_conv = len(res.converted)
+    print(f"lnsurf-cad convert: {label} -> {out} (tolerance {args.tol:g})", file=o)
+    print(f"  faces       {len(res.faces)} selected: {n_conv} converted, {len(res.kept)} kept",
+          file=o)
+    for r in res.faces:
+        print(f"  {r.summary()}", file=o)
+    print(f"  LN surface  {res.elements} elements ({3 * res.elements} B-spline faces, degree "
+          f"4x4), max deviation {res.max_deviation:.2e}, normal angle "
+          f"{np.degrees(res.max_normal_angle):.3f} deg, {res.rounds} refinement rounds", file=o)
+    if res.g1_edges or res.crease_edges:
+        print(f"  shared      {res.g1_edges} edge(s) merged G1 (input normals within "
+              f"{np.degrees(res.max_g1_input_angle):.3f} deg), {res.crease_edges} crease(s) "
+              f"kept apart (C0 within the tolerance)", file=o)
+    for note in res.notes:
+        print(f"  note        {note}", file=o)
+    for d, err, si, fallbacks in offsets:
+        warn = f", WARNING: singular/self-intersecting at {si} element(s)" if si else ""
+        print(f"  offset {d:<+8g} LN: exact rational (degree 10), forward error {err:.1e}{warn}",
+              file=o)
+        for idx, how, e in fallbacks:
+            print(f"  offset {d:<+8g} face {idx} kept: {how}, measured error {e:.1e}", file=o)
+    tt = ", ".join(f"{k} {v:.2f}s" for k, v in times.items())
+    print(f"  time        {tt}", file=o)

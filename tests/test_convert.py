@@ -1,0 +1,334 @@
+"""CAD surface → LN conversion within a tolerance (lnsurf_cad.convert).
+
+Deviations are checked independently of the conversion's own measurement where possible:
+against the implicit equation of an ellipsoid, and with OCCT's
+GeomAPI_ProjectPointOnSurf on real faces.  Real CAD data (not made by this project) are
+read from ``../shared/data`` next to the repository; those tests are skipped, with the
+reason, when it is absent.
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+from lnsurf_cad.convert import ParametricFace, ShapeSource, classify, convert, convert_shape
+from lnsurf_cad.convert.curvature import PARABOLIC_EPS
+from lnsurf_cad.convert.measure import sample_betas
+from lnsurf_cad.errors import ConstructionError, InputError
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DATA = os.path.join(REPO, "..", "shared", "data")
+
+
+def _data(name):
+    path = os.path.join(DATA, name)
+    if not os.path.isfile(path):
+        pytest.skip(f"real CAD data not found: {os.path.normpath(path)} (shared/data is absent)")
+    return path
+
+
+def _ln_samples(surface, n=6, seed=0):
+    """Random LN points and normals (their linear normal field) on every sub-patch."""
+    rng = np.random.default_rng(seed)
+    rst = rng.dirichlet(np.ones(3), size=n)
+    return surface.evaluate(rst).reshape(-1, 3), surface.normal_field(rst).reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- core only
+
+AXES = np.array([3.5, 5.0, 7.5])
+
+
+def _ellipsoid_face(bounds=(0.2, 1.3, 0.2, 1.3)):
+    def point(t, p):
+        return np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1) * AXES
+
+    return ParametricFace(point=point, bounds=bounds, kind="ellipsoid", name="ellipsoid")
+
+
+@pytest.fixture(scope="module")
+def ellipsoid_result():
+    return convert_shape(_ellipsoid_face(), 1e-3)
+
+
+def test_ellipsoid_within_tolerance_checked_against_the_implicit_surface(ellipsoid_result):
+    res = ellipsoid_result
+    rep = res.faces[0]
+    assert rep.converted and rep.max_deviation <= 1e-3
+    assert rep.elements == res.surface.n_elements > 10
+    x, n = _ln_samples(res.surface)
+    # distance to the ellipsoid, to first order |F| / |grad F| (exact enough at 1e-3)
+    F = ((x / AXES) ** 2).sum(1) - 1
+    g = 2 * x / AXES**2
+    dist = np.abs(F) / np.linalg.norm(g, axis=1)
+    assert dist.max() <= 1e-3
+    ang = np.arccos(np.clip((n * g).sum(1) / np.linalg.norm(g, axis=1), -1, 1))
+    assert np.degrees(ang.max()) < 1.0
+    assert (res.surface.status < 3).all()
+    # the exact offset exists and is exact against the LN base
+    from lnsurf_cad.ln.offset import forward_error
+
+    assert forward_error(res.offset(0.5))[1] < 1e-9
+
+
+def test_refinement_is_adaptive_and_converges():
+    f = _ellipsoid_face()
+    coarse = convert_shape(f, 1e-2)
+    fine = convert_shape(f, 1e-4)
+    assert coarse.faces[0].converted and fine.faces[0].converted
+    assert fine.faces[0].max_deviation <= 1e-4 < coarse.faces[0].max_deviation
+    assert coarse.elements < fine.elements < 40 * coarse.elements
+    # the history shrinks the deviation round by round to the tolerance
+    errs = [h[1] for h in fine.history]
+    assert errs[-1] <= 1e-4 < errs[0]
+
+
+def test_curvature_classes():
+    plane = ParametricFace(point=lambda u, v: np.stack([u, v, 0 * u], -1), kind="plane")
+    cyl = ParametricFace(point=lambda u, v: np.stack([np.cos(u), np.sin(u), v], -1),
+                         bounds=(0, 1.5, 0, 2))
+    saddle = ParametricFace(point=lambda u, v: np.stack([u, v, 0.3 * (u * u - v * v)], -1),
+                            bounds=(-1, 1, -1, 1))
+    wave = ParametricFace(point=lambda u, v: np.stack([u, v, 0.2 * np.sin(3 * u) * np.sin(3 * v)],
+                                                      -1), bounds=(-1, 1, -1, 1))
+    assert classify(plane).kind == "parabolic"
+    assert classify(cyl).kind == "parabolic"
+    assert classify(saddle).kind == "hyperbolic"
+    assert classify(_ellipsoid_face()).kind == "elliptic"
+    assert classify(wave).kind == "mixed"
+    assert PARABOLIC_EPS > 0
+
+
+def test_parabolic_face_is_refused_with_the_reason():
+    cyl = ParametricFace(point=lambda u, v: np.stack([np.cos(u), np.sin(u), v], -1),
+                         bounds=(0, 1.5, 0, 2), name="cylinder")
+    res = convert(ShapeSource([cyl]), 1e-3)
+    assert res.surface is None and not res.faces[0].converted
+    assert "parabolic everywhere" in res.faces[0].reason
+    from lnsurf_cad.convert import convert_face
+
+    with pytest.raises(ConstructionError, match="parabolic"):
+        convert_face(cyl, 1e-3)
+    with pytest.raises(InputError, match="tolerance"):
+        convert(ShapeSource([cyl]), -1.0)
+
+
+def test_sample_sets():
+    b1, b2 = sample_betas(1), sample_betas(2)
+    for b in (b1, b2):
+        assert np.allclose(b.sum(1), 1) and (b >= 0).all() and not (b == 1).any()
+    assert len(b1) == 16 and len(b2) == 25
+
+
+# --------------------------------------------------------------------------- OCCT faces
+
+occ = pytest.importorskip("OCP", reason="OCP (cadquery-ocp) is not installed")
+
+from lnsurf_cad.occ import sampling as S  # noqa: E402
+
+
+def _project_check(face, surface, tol, n=4):
+    """Independent LN → face distance with OCCT's GeomAPI_ProjectPointOnSurf."""
+    x, _ = _ln_samples(surface, n=n, seed=3)
+    d = S.project_points(face, x)
+    assert np.isfinite(d).all()
+    assert d.max() <= tol * 1.01
+    return d.max()
+
+
+@pytest.mark.parametrize("name", ["torus", "ellipsoid", "bump", "bump_trimmed"])
+def test_analytic_occ_faces(name):
+    make = {
+        "torus": lambda: S.torus_patch_face(),
+        "ellipsoid": lambda: S.ellipsoid_face(),
+        "bump": lambda: S.bspline_bump_face(),
+        "bump_trimmed": lambda: S.bspline_bump_face(trim=True),
+    }[name]
+    face = make()
+    res = convert_shape(face, 2e-3)
+    rep = res.faces[0]
+    assert rep.converted, rep.reason
+    assert rep.max_deviation <= 2e-3
+    src = res.source.faces[0]
+    _project_check(src, res.surface, 2e-3)
+    if name == "bump_trimmed":
+        # every LN vertex lies on the trimmed face: inside the trimming circle
+        c = np.array([0.0, 0.0])
+        r = np.linalg.norm(res.surface.vertices[:, :2] - c, axis=1)
+        assert r.max() <= 0.4 * 10.0 + 1e-6
+
+
+def test_reversed_face_orientation_and_offset_direction():
+    from OCP.TopoDS import TopoDS
+
+    face = TopoDS.Face_s(S.bspline_bump_face().Reversed())
+    res = convert_shape(face, 5e-3)
+    src = res.source.faces[0]
+    assert src.sign < 0 and res.faces[0].converted
+    # LN normals agree with the (reversed) face normals at the mesh vertices
+    uv = res.element_uv.reshape(-1, 2)
+    nf = src.normals(uv)
+    nv = res.surface.normals[res.surface.faces.reshape(-1)]
+    assert (np.einsum("ij,ij->i", nf, nv) > 0.999).all()
+    # the offset at d lies at distance |d| from the face, on the side of the normals
+    d = 0.3
+    off = res.offset(d)
+    uvw = np.array([[0.2, 0.3, 0.5]])
+    xd = off.evaluate(uvw).reshape(-1, 3)
+    dist = S.project_points(src, xd)
+    assert np.allclose(dist, d, atol=5e-3)
+    assert xd[:, 2].mean() < res.surface.vertices[:, 2].mean()  # reversed: offset goes down
+
+
+def test_cadquery_and_build123d_faces():
+    cq = pytest.importorskip("cadquery")
+    bd = pytest.importorskip("build123d")
+    from lnsurf_cad.convert import convert_face
+    from lnsurf_cad.occ import to_cadquery
+    from lnsurf_cad.occ.sampling import is_valid
+
+    f = S.torus_patch_face(tube=(-40, 40), sweep=60)
+    for wrapped in (cq.Face(f), bd.Face(f)):
+        res = convert_face(wrapped, 5e-3)
+        assert res.faces[0].converted and res.max_deviation <= 5e-3
+        shell = res.to_occ()
+        assert is_valid(shell)
+        assert to_cadquery(shell).isValid()
+
+
+def test_kept_face_fallback_is_exact_for_planes_and_cylinders():
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeCylinder
+
+    faces = S.shape_faces(BRepPrimAPI_MakeCylinder(3.0, 5.0).Shape())
+    src = S.OccShape(S.make_compound(faces))
+    res = convert(src, 1e-3)
+    assert res.surface is None  # a cylinder: side and two discs, all parabolic
+    for rep, f in zip(res.faces, src.faces, strict=True):
+        assert not rep.converted and "parabolic everywhere" in rep.reason
+        for d in (0.5, -0.25):
+            shape, how = S.offset_kept_face(f, d)
+            assert "exact" in how
+            assert S.offset_face_error(f, shape, d) < 1e-9
+
+
+# --------------------------------------------------------------------------- real data
+
+
+@pytest.fixture(scope="module")
+def shell1():
+    return S.read_shape(_data("shell1.brep"))
+
+
+def test_shell1_freeform_faces_g1_group(shell1):
+    """Seven bicubic faces of shell1.brep around a convex region: all converted; edges
+    where the input faces meet G1 (within 0.05°) are merged, and the LN surface is G1
+    across them."""
+    from lnsurf_cad.checks import measure_ln
+
+    sel = [19, 20, 21, 22, 23, 67, 68]
+    res = convert(S.OccShape(shell1, sel, "shell1"), 0.01)
+    assert [r.index for r in res.converted] == sel
+    assert res.max_deviation <= 0.01
+    assert res.g1_edges >= 2 and res.crease_edges >= 1
+    ex = measure_ln(res.surface)
+    assert ex.g1_angle < 1e-6 and ex.position_gap < 1e-9 and ex.interpolation_error < 1e-12
+    by_face = {r.index: r for r in res.faces}
+    for k in (21, 67):
+        src = next(f for f in res.source.faces if f.index == k)
+        sub = res.element_face == k
+        x = res.surface.evaluate(np.array([[0.2, 0.3, 0.5]]))[sub].reshape(-1, 3)
+        assert S.project_points(src, x).max() <= 0.01 * 1.01
+        assert by_face[k].elements == int(sub.sum())
+    # the offset family of all converted faces exists
+    assert res.offset_family().min_det > 1e-9
+
+
+def test_shell1_hyperbolic_faces(shell1):
+    res = convert(S.OccShape(shell1, [61, 62, 64], "shell1"), 0.01)
+    assert all(r.converted and r.curvature.kind == "hyperbolic" for r in res.faces)
+    assert res.max_deviation <= 0.01
+
+
+def test_ball_bspline_faces():
+    """Ball.brep: the hyperbolic rational B-spline faces convert; the mixed ones (K changes
+    sign: parabolic curves inside) fall back, with the reason."""
+    shape = S.read_shape(_data("Ball.brep"))
+    res = convert(S.OccShape(shape, [14, 15], "Ball"), 0.01)
+    r = {x.index: x for x in res.faces}
+    assert r[14].converted and r[15].converted and res.g1_edges >= 1
+    assert r[14].kind == "bspline" and r[14].max_deviation <= 0.01
+    mixed = convert(S.OccShape(shape, [11], "Ball"), 0.01, time_limit=20).faces[0]
+    assert mixed.curvature.kind == "mixed" and not mixed.converted and mixed.reason
+    src = next(f for f in res.source.faces if f.index == 15)
+    sub = res.element_face == 15
+    x = res.surface.evaluate(np.array([[0.2, 0.3, 0.5], [0.6, 0.2, 0.2]]))[sub].reshape(-1, 3)
+    assert S.project_points(src, x).max() <= 0.01 * 1.01
+
+
+def test_terrain_window():
+    face = S.shape_faces(S.read_shape(_data("terrain.brep")))[0]
+    win = S.face_window(face, (0.3, 0.303), (0.703, 0.706))
+    res = convert_shape(win, 0.01)
+    rep = res.faces[0]
+    assert rep.converted and rep.curvature.kind == "hyperbolic" and rep.max_deviation <= 0.01
+    _project_check(res.source.faces[0], res.surface, 0.01, n=2)
+
+
+def test_wing_is_refused_as_parabolic():
+    from lnsurf_cad.convert import convert_face
+
+    shape = S.read_shape(_data("wing.brep"))
+    res = convert(S.OccShape(shape, label="wing"), 0.01)
+    assert res.surface is None
+    assert all("parabolic everywhere" in r.reason for r in res.faces)
+    with pytest.raises(ConstructionError, match="parabolic everywhere"):
+        convert_face(S.shape_faces(shape)[0], 0.01)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+@pytest.fixture()
+def cli(monkeypatch):
+    import lnsurf_cad.cli as main_cli
+    from lnsurf_cad.convert import cli as convert_cli
+
+    monkeypatch.setattr(main_cli, "_extensions", lambda: [convert_cli])
+    return main_cli.main
+
+
+def test_cli_convert_with_offsets_and_step_roundtrip(cli, tmp_path, capsys):
+    from lnsurf_cad.occ import read_step
+    from lnsurf_cad.occ.sampling import is_valid
+
+    out = tmp_path / "s1.step"
+    rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.01",
+              "--faces", "21,68,0", "--offset", "0.5"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "face 21" in text and "converted" in text and "face 0" in text and "kept" in text
+    assert "translated plane (exact)" in text  # face 0 of shell1 is a planar B-spline
+    bodies = dict(read_step(out))
+    assert set(bodies) == {"base", "offset 0.5"}
+    assert all(is_valid(s) for s in bodies.values())
+
+
+def test_cli_wing_exits_2_with_one_line(cli, tmp_path, capsys):
+    rc = cli(["convert", _data("wing.brep"), "-o", str(tmp_path / "w.step"), "--tol", "0.01"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and "parabolic everywhere" in err
+    assert not (tmp_path / "w.step").exists()
+
+
+def test_cli_bad_input(cli, tmp_path, capsys):
+    assert cli(["convert", str(tmp_path / "none.step"), "-o", str(tmp_path / "o.step"),
+                "--tol", "0.1"]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert cli(["convert", _data("wing.brep"), "-o", str(tmp_path / "o.step"), "--tol", "0.1",
+                "--faces", "x"]) == 2
+    assert "--faces" in capsys.readouterr().err
+    assert cli(["convert", _data("wing.brep"), "-o", str(tmp_path / "o.step"), "--tol", "0.1",
+                "--faces", "99"]) == 2
+    assert "does not exist" in capsys.readouterr().err
