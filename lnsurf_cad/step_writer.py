@@ -5,9 +5,12 @@ PRODUCT (named ``desc.name``) per description, a MANIFOLD_SURFACE_SHAPE_REPRESEN
 holding a SHELL_BASED_SURFACE_MODEL with one OPEN_SHELL or CLOSED_SHELL of
 ADVANCED_FACEs on B-spline surfaces (rational surfaces as the usual complex entity).
 Topology is written as described: one VERTEX_POINT per vertex, one EDGE_CURVE per
-non-degenerate edge, shared by the faces that use it.  Degenerate edges (collapsed sides)
-are left out of the loops (readers such as OCCT add degenerated edges themselves) and no
-pcurves are written (the 3D edges lie on the faces; readers compute the pcurves).
+non-degenerate edge, shared by the faces that use it, as a SURFACE_CURVE carrying its
+pcurves on those faces (the straight uv segments of the description, same parameter as
+the 3D curve).  Degenerate edges (collapsed sides) are left out of the loops (readers such
+as OCCT add degenerated edges themselves, from the gap the pcurves leave in the uv loop).
+Without the pcurves OCCT's reader projects the edges onto the faces itself, and that fails
+at collapsed corners: about 0.4 % of the offset faces came back invalid.
 
 Numbers are written with 17 significant digits, correctly rounded, so every double reads
 back exactly.  All text is built with numpy as fixed-width byte matrices (one row per
@@ -340,25 +343,35 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         order = np.argsort(~keep, axis=1, kind="stable")
         le = np.take_along_axis(le, order, axis=1)
         fw = np.take_along_axis(np.asarray(blk.loop_forward, bool), order, axis=1)
+        uv = np.take_along_axis(np.asarray(blk.pcurve_uv, np.float64),
+                                order[:, :, None, None], axis=1)
         cnt = keep.sum(axis=1)
         if np.any(cnt == 0):
             raise InputError(f"body {desc.name!r}: a face has only degenerate edges")
-        loops.append((compact[le], fw, cnt))
-    used = np.concatenate([le[np.arange(le.shape[1]) < c[:, None]] for le, _, c in loops])
-    closed = bool(np.all(np.bincount(used, minlength=Ek) == 2))
+        loops.append((compact[le], fw, cnt, uv))
+    used = np.concatenate([le[np.arange(le.shape[1]) < c[:, None]] for le, _, c, _ in loops])
+    uses = np.bincount(used, minlength=Ek)
+    closed = bool(np.all(uses == 2))
+    if np.any(uses > 2):
+        raise InputError(f"body {desc.name!r}: an edge is used by more than two faces")
 
     # --- ids ---------------------------------------------------------------------------
-    p = ids.take(15)
+    p = ids.take(16)
     cp_v = ids.take(V)
     vp = ids.take(V)
     cp_e = ids.take(Ek * (k + 1))
     crv = ids.take(Ek)
+    sc = ids.take(Ek)  # SURFACE_CURVE: the 3D curve with its pcurves on the faces
     ec = ids.take(Ek)
     blocks_ids = []
-    for blk, (_le, _fw, cnt) in zip(desc.blocks, loops, strict=True):
+    for blk, (_le, _fw, cnt, _uv) in zip(desc.blocks, loops, strict=True):
         F, nu, nv = blk.poles.shape[:3]
-        b = {"cp": ids.take(F * nu * nv), "srf": ids.take(F), "oe": ids.take(int(cnt.sum()))}
+        n_oe = int(cnt.sum())
+        b = {"cp": ids.take(F * nu * nv), "srf": ids.take(F), "oe": ids.take(n_oe)}
         b.update(loop=ids.take(F), bound=ids.take(F), face=ids.take(F))
+        # per oriented edge: 2 uv points, the 2D line, its representation, the PCURVE
+        b.update(uvp=ids.take(2 * n_oe), line=ids.take(n_oe), rep=ids.take(n_oe),
+                 pc=ids.take(n_oe))
         blocks_ids.append(b)
     face_ids = np.concatenate([b["face"] + np.arange(blk.n_faces)
                                for b, blk in zip(blocks_ids, desc.blocks, strict=True)])
@@ -401,6 +414,8 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         f"GLOBAL_UNIT_ASSIGNED_CONTEXT((#{u},#{u + 1},#{u + 2})) "
         "REPRESENTATION_CONTEXT('Context #1','3D Context with UNIT and UNCERTAINTY') );",
         f"#{p + 14}=PRODUCT_RELATED_PRODUCT_CATEGORY('part',$,(#{p}));",
+        f"#{p + 15}=( GEOMETRIC_REPRESENTATION_CONTEXT(2) PARAMETRIC_REPRESENTATION_CONTEXT() "
+        "REPRESENTATION_CONTEXT('2D SPACE','') );",
         "",
     ]
     f.write("\n".join(tail).encode("ascii"))
@@ -441,17 +456,72 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         return pieces
 
     _emit(f, Ek, curves)
+    # pcurves of each edge on its (one or two) faces, in the order of the oriented edges
+    pc_edge = np.concatenate([le[np.arange(le.shape[1]) < c[:, None]]
+                              for le, _, c, _ in loops])
+    pc_ids = np.concatenate([b["pc"] + np.arange(int(c.sum()))
+                             for b, (_, _, c, _) in zip(blocks_ids, loops, strict=True)])
+    order = np.argsort(pc_edge, kind="stable")
+    first = np.searchsorted(pc_edge[order], np.arange(Ek))
+    pc1 = pc_ids[order[first]]
+    two = uses == 2
+    pc2 = np.where(two, pc_ids[order[np.minimum(first + 1, len(order) - 1)]], 0)
+
+    def surface_curves(lo: int, hi: int) -> list[np.ndarray]:
+        n = hi - lo
+        second = np.concatenate([_const(b",#", n), _int_field(pc2[lo:hi])], axis=1)
+        second = np.where(two[lo:hi, None], second, _PAD)
+        return [_const(b"#", n), _int_field(sc + np.arange(lo, hi)),
+                _const(b"=SURFACE_CURVE('',#", n), _int_field(crv + np.arange(lo, hi)),
+                _const(b",(#", n), _int_field(pc1[lo:hi]), second,
+                _const(b"),.PCURVE_S1.);\n", n)]
+
+    _emit(f, Ek, surface_curves)
     ev = np.asarray(desc.edge_vertices, np.int64)[kept_edges]
     _emit(f, Ek, lambda lo, hi: [
         _const(b"#", hi - lo), _int_field(ec + np.arange(lo, hi)),
         _const(b"=EDGE_CURVE('',#", hi - lo), _int_field(vp + ev[lo:hi, 0]),
         _const(b",#", hi - lo), _int_field(vp + ev[lo:hi, 1]),
-        _const(b",#", hi - lo), _int_field(crv + np.arange(lo, hi)),
+        _const(b",#", hi - lo), _int_field(sc + np.arange(lo, hi)),
         _const(b",.T.);\n", hi - lo)])
 
     # --- faces --------------------------------------------------------------------------
-    for blk, (le, fw, cnt), b in zip(desc.blocks, loops, blocks_ids, strict=True):
+    for blk, (le, fw, cnt, uv), b in zip(desc.blocks, loops, blocks_ids, strict=True):
         _write_block(f, blk, le, fw, cnt, b, ec)
+        _write_pcurves(f, le, cnt, uv, b, p + 15)
+
+
+def _write_pcurves(f: _Out, le: np.ndarray, cnt: np.ndarray, uv: np.ndarray,
+                   b: dict[str, int], ctx2d: int) -> None:
+    """PCURVEs of a block's oriented edges: the straight uv segments of ``pcurve_uv``
+    (parameter 0 → 1 like the edge's 3D curve)."""
+    L = le.shape[1]
+    slot = np.arange(L)[None, :] < cnt[:, None]
+    face_of = np.nonzero(slot)[0]
+    seg = uv[slot]  # (n_oe, 2, 2)
+    n_oe = len(seg)
+    _emit(f, 2 * n_oe, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(b["uvp"] + np.arange(lo, hi)),
+        _const(b"=CARTESIAN_POINT('',", hi - lo),
+        _seq(_real_field(seg.reshape(-1, 2)[lo:hi]), [b"(", b""], [b",", b")"]),
+        _const(b");\n", hi - lo)])
+    _emit(f, n_oe, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(b["line"] + np.arange(lo, hi)),
+        _const(b"=B_SPLINE_CURVE_WITH_KNOTS('',1,(#", hi - lo),
+        _int_field(b["uvp"] + 2 * np.arange(lo, hi)), _const(b",#", hi - lo),
+        _int_field(b["uvp"] + 2 * np.arange(lo, hi) + 1),
+        _const(b"),.UNSPECIFIED.,.F.,.F.,(2,2),(0.,1.),.PIECEWISE_BEZIER_KNOTS.);\n",
+               hi - lo)])
+    _emit(f, n_oe, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(b["rep"] + np.arange(lo, hi)),
+        _const(b"=DEFINITIONAL_REPRESENTATION('',(#", hi - lo),
+        _int_field(b["line"] + np.arange(lo, hi)),
+        _const(f"),#{ctx2d});\n".encode(), hi - lo)])
+    _emit(f, n_oe, lambda lo, hi: [
+        _const(b"#", hi - lo), _int_field(b["pc"] + np.arange(lo, hi)),
+        _const(b"=PCURVE('',#", hi - lo), _int_field(b["srf"] + face_of[lo:hi]),
+        _const(b",#", hi - lo), _int_field(b["rep"] + np.arange(lo, hi)),
+        _const(b");\n", hi - lo)])
 
 
 def _emit_points(f: _Out, first_id: int, pts: np.ndarray) -> None:

@@ -3,8 +3,7 @@
 Deviations are checked independently of the conversion's own measurement where possible:
 against the implicit equation of an ellipsoid, and with OCCT's
 GeomAPI_ProjectPointOnSurf on real faces.  Real CAD data (not made by this project) are
-read from ``../shared/data`` next to the repository; those tests are skipped, with the
-reason, when it is absent.
+read from ``samples/occ`` (bundled copies of OCCT's ``data/occ`` files).
 """
 
 import os
@@ -18,13 +17,12 @@ from lnsurf_cad.convert.measure import sample_betas
 from lnsurf_cad.errors import ConstructionError, InputError
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DATA = os.path.join(REPO, "..", "shared", "data")
+DATA = os.path.join(REPO, "samples", "occ")  # bundled copies of shared/data (OCCT's data/occ)
 
 
 def _data(name):
     path = os.path.join(DATA, name)
-    if not os.path.isfile(path):
-        pytest.skip(f"real CAD data not found: {os.path.normpath(path)} (shared/data is absent)")
+    assert os.path.isfile(path), f"bundled CAD sample missing: {path}"
     return path
 
 
@@ -332,3 +330,48 @@ def test_cli_bad_input(cli, tmp_path, capsys):
     assert cli(["convert", _data("wing.brep"), "-o", str(tmp_path / "o.step"), "--tol", "0.1",
                 "--faces", "99"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_cli_step_input_native_writer_roundtrip(cli, tmp_path, capsys):
+    """A STEP input (shell1's faces written by OCCT's own writer); nothing is kept, so the
+    native writer writes the exact data; OCCT reads it back as valid shells whose faces lie
+    within the tolerance of the input faces."""
+    from lnsurf_cad.occ import read_step, write_step
+    from lnsurf_cad.occ.sampling import is_valid, make_compound, read_shape, shape_faces
+
+    faces = shape_faces(read_shape(_data("shell1.brep")))
+    src = tmp_path / "part.step"
+    write_step([("part", make_compound([faces[21], faces[68]]))], src)
+    out = tmp_path / "part-ln.step"
+    rc = cli(["convert", str(src), "-o", str(out), "--tol", "0.01", "--offset", "0.4"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "step (native)" in text and text.count("converted:") == 2
+    bodies = dict(read_step(out))
+    assert set(bodies) == {"base", "offset 0.4"}
+    assert all(is_valid(s) for s in bodies.values())
+    # OCCT's evaluation of the faces read back: within the tolerance of the input faces
+    from lnsurf_cad.occ.sampling import OccShape
+
+    inp = OccShape(make_compound([faces[21], faces[68]])).faces
+    x = []
+    for f in shape_faces(bodies["base"])[::7]:
+        from OCP.BRepAdaptor import BRepAdaptor_Surface
+
+        a = BRepAdaptor_Surface(f)
+        u = 0.5 * (a.FirstUParameter() + a.LastUParameter())
+        v = 0.3 * a.FirstVParameter() + 0.7 * a.LastVParameter()
+        p = a.Value(u, v)
+        x.append((p.X(), p.Y(), p.Z()))
+    x = np.array(x)
+    d = np.min([S.project_points(f, x) for f in inp], axis=0)
+    assert d.max() <= 0.01 * 1.01
+
+
+def test_cli_native_writer_refuses_kept_faces(cli, tmp_path, capsys):
+    out = tmp_path / "o.step"
+    rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.05",
+              "--faces", "0,21", "--step-writer", "native"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "native" in err and "kept" in err
+    assert not out.exists()

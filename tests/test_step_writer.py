@@ -98,7 +98,15 @@ def test_file_structure(descs, written):
         assert f"=PRODUCT('{d.name}','{d.name}'" in text
     assert text.count("=OPEN_SHELL(") == 2 and text.count("=CLOSED_SHELL(") == 1
     assert text.count("RATIONAL_B_SPLINE_SURFACE(") == descs[1].n_faces
-    assert "PCURVE" not in text
+    # every face use of a kept edge carries its pcurve (OCCT's reader needs them at
+    # collapsed corners); each edge is a SURFACE_CURVE with one pcurve per face using it
+    uses = 0
+    for d in descs:
+        deg = np.zeros(len(d.edge_vertices), bool) if d.edge_degenerate is None else \
+            np.asarray(d.edge_degenerate)
+        uses += sum(int((~deg[b.loop_edges]).sum()) for b in d.blocks)
+    assert text.count("=PCURVE(") == uses
+    assert text.count("=SURFACE_CURVE(") == sum(_n_kept_edges(d) for d in descs)
     # entity ids 1..N, each defined once, in increasing order
     ids = [int(i) for i in re.findall(r"^#(\d+)=", text, flags=re.M)]
     assert ids == list(range(1, len(ids) + 1))

@@ -59,6 +59,10 @@ def register(subparsers) -> None:
                    help="fail (exit 2) unless every selected face is converted")
     p.add_argument("--schema", default="AP214", choices=["AP214", "AP242"],
                    help="STEP application protocol (default AP214)")
+    p.add_argument("--step-writer", default="auto", choices=["auto", "native", "occt"],
+                   help="native: written straight from the exact data (17 digits, fast); "
+                   "occt: through OCCT shells and STEPControl_Writer; auto (default): native "
+                   "unless faces are kept as they are (the native writer takes LN data only)")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     p.set_defaults(handler=run)
@@ -162,10 +166,21 @@ def run(args) -> int:
             f"{label}: {len(res.kept)} face(s) not converted (--strict) — {why}")
 
     kept = [(r, f) for r, f in zip(res.faces, src.faces, strict=True) if not r.converted]
+    writer = args.step_writer
+    if writer == "auto":
+        writer = "occt" if kept else "native"
+    if writer == "native" and kept:
+        raise InputError(
+            f"--step-writer native: {len(kept)} face(s) are kept as they are (e.g. face "
+            f"{kept[0][0].index}), and the native writer takes LN data only; use auto or occt")
+    descs = [res.to_shell_description("base")]
     t = time.perf_counter()
-    base = build_shell(res.to_shell_description("base"))
-    bodies = [("base", make_compound([base] + [f.face for _, f in kept]) if kept else base)]
-    times["occt"] = time.perf_counter() - t
+    bodies = []
+    if writer == "occt":
+        base = build_shell(descs[0])
+        bodies.append(("base", make_compound([base] + [f.face for _, f in kept]) if kept
+                       else base))
+        times["occt"] = time.perf_counter() - t
     offsets = []
     if args.offset:
         from ..ln.offset import forward_error
@@ -176,19 +191,27 @@ def run(args) -> int:
         for d in args.offset:
             t = time.perf_counter()
             off = fam.at(d)
-            shell = build_shell(off.to_shell_description(f"offset {d:g}"))
-            parts, fallbacks = [shell], []
-            for r, f in kept:
-                s, how = offset_kept_face(f, d)
-                err = offset_face_error(f, s, d) if s is not None else float("nan")
-                fallbacks.append((r.index, how, err))
-                parts.append(s)
-            bodies.append((f"offset {d:g}", make_compound(parts) if kept else shell))
+            desc = off.to_shell_description(f"offset {d:g}")
+            descs.append(desc)
+            fallbacks = []
+            if writer == "occt":
+                parts = [build_shell(desc)]
+                for r, f in kept:
+                    s, how = offset_kept_face(f, d)
+                    err = offset_face_error(f, s, d) if s is not None else float("nan")
+                    fallbacks.append((r.index, how, err))
+                    parts.append(s)
+                bodies.append((f"offset {d:g}", make_compound(parts) if kept else parts[0]))
             offsets.append((d, forward_error(off)[1], len(off.self_intersections()), fallbacks))
             times[f"offset {d:g}"] = time.perf_counter() - t
     t = time.perf_counter()
-    write_step(bodies, out, schema=args.schema)
-    times["step"] = time.perf_counter() - t
+    if writer == "native":
+        from ..step_writer import write_step_native
+
+        write_step_native(descs, out, schema=args.schema)
+    else:
+        write_step(bodies, out, schema=args.schema)
+    times[f"step ({writer})"] = time.perf_counter() - t
     if not args.quiet:
         _summary(args, label, res, offsets, times, out)
     return 0
