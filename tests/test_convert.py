@@ -354,14 +354,23 @@ def test_cli_step_input_native_writer_roundtrip(cli, tmp_path, capsys):
     from lnsurf_cad.occ.sampling import OccShape
 
     inp = OccShape(make_compound([faces[21], faces[68]])).faces
+    assert len(shape_faces(bodies["base"])) == 3 * sum(
+        int(r.split()[0]) for r in text.split("converted: ")[1:])
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.TopAbs import TopAbs_VERTEX
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
     x = []
     for f in shape_faces(bodies["base"])[::7]:
-        from OCP.BRepAdaptor import BRepAdaptor_Surface
-
-        a = BRepAdaptor_Surface(f)
-        u = 0.5 * (a.FirstUParameter() + a.LastUParameter())
-        v = 0.3 * a.FirstVParameter() + 0.7 * a.LastVParameter()
-        p = a.Value(u, v)
+        # the faces are trimmed: sample at the uv centroid of their corners (inside)
+        uvs, ex = [], TopExp_Explorer(f, TopAbs_VERTEX)
+        while ex.More():
+            uvs.append(tuple(BRep_Tool.Parameters_s(TopoDS.Vertex_s(ex.Current()), f).Coord()))
+            ex.Next()
+        u, v = np.mean(uvs, axis=0)
+        p = BRepAdaptor_Surface(f).Value(u, v)
         x.append((p.X(), p.Y(), p.Z()))
     x = np.array(x)
     d = np.min([S.project_points(f, x) for f in inp], axis=0)
