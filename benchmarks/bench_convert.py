@@ -4,15 +4,16 @@
     python3 benchmarks/bench_convert.py --quick    # smaller: 2 faces, scaling to 10k
 
 Part 1 (comparison).  Base faces: a bicubic B-spline dome (built here), face 20 of
-shell1.brep and a hyperbolic window of terrain.brep (real data from ../shared/data).
+shell1.brep and a hyperbolic window of terrain.brep (real data, bundled in samples/occ).
 Per face and offset distance d:
 
 * this project: ``convert`` at two tolerances, then the exact rational offset (degree-10
-  faces) — time (conversion + offset + OCCT shell), faces, poles, STEP size;
+  faces) — time (conversion + offset family + offset description; no STEP), faces and
+  poles of the offset, size of its STEP file (native writer, as the command line writes);
 * OCCT ``BRepOffsetAPI_MakeOffsetShape`` on the original face (procedural offset surface);
 * OCCT ``Geom_OffsetSurface`` → ``GeomConvert_ApproxSurface`` at 1e-3, 1e-5, 1e-7.
 
-Errors are measured here, not taken from OCCT: at a grid of points p on the ORIGINAL face
+Errors are measured here, not taken from OCCT: at 3,000 random points p of the ORIGINAL face
 with its unit normal n, q = p + d·n is the true offset point; the error is the distance
 from q to the offset surface (for the LN offset: | dist(q, LN base) − d |, exact for a
 regular offset since its points are y + d·N(y); for OCCT's surfaces: projection).  So the
@@ -22,8 +23,9 @@ offset was made from (ours: the LN base, exact up to round-off).  "valid" is
 
 Part 2 (scaling).  Uniform conversions of about 100 … 100,000 triangles of the dome:
 time and memory per stage (sampling + triangulation, LN core, measurement, offset
-family, shell descriptions, OCCT shells, STEP), and the cProfile top entries of the
-10k run.  The OCCT/STEP stages stop at ``--step-limit`` triangles (default 10,000).
+family, shell descriptions, the native STEP writer; OCCT shells and OCCT's STEP writer
+up to ``--step-limit`` triangles, default 10,000), and the cProfile top entries of the
+10k run.  Each conversion writes the base and its offset at d = 1 into one file.
 
 Writes benchmarks/results/convert_vs_occt.png (error vs time and vs poles) and
 benchmarks/results/convert_vs_occt.md (the tables).
@@ -52,7 +54,7 @@ from lnsurf_cad.convert import convert  # noqa: E402
 from lnsurf_cad.convert.measure import element_neighbours, project_to_ln  # noqa: E402
 from lnsurf_cad.occ import sampling as S  # noqa: E402
 
-DATA = os.path.join(HERE, "..", "..", "shared", "data")
+DATA = os.path.join(HERE, "..", "samples", "occ")  # bundled copies of OCCT data/occ files
 RESULTS = os.path.join(HERE, "results")
 
 
@@ -72,20 +74,24 @@ def base_faces(quick: bool):
     return out
 
 
-def true_offset_points(src, d, n=24):
-    """q = p + d·n at an n × n grid inside the original face, and p, uv."""
+def true_offset_points(src, d, n=3000, seed=7):
+    """q = p + d·n at ``n`` random points p of the original face (uniform in its uv box,
+    those inside the trims kept), with p and uv.  Random, not a grid: a regular grid can
+    coincide with the conversion's sample points, where the LN surface interpolates the
+    face exactly, and would understate its error."""
     u0, u1, v0, v1 = src.uv_bounds
-    g = (np.arange(n) + 0.5) / n
-    uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
-    uv = uv.reshape(-1, 2)
+    rng = np.random.default_rng(seed)
+    uv = rng.random((n, 2)) * [u1 - u0, v1 - v0] + [u0, v0]
     uv = uv[src.inside(uv)]
     p, _, _ = src.eval(uv)
     return uv, p, p + d * src.normals(uv)
 
 
-def ln_offset_error(res, src, d, uv, q):
-    """| dist(q, LN base) − d |: the LN foot point of q is found from the nearest of dense
-    LN samples (every element), then refined by Gauss–Newton (crossing element edges)."""
+def ln_offset_error(res, src, d, uv, q, starts: int = 6):
+    """| dist(q, LN base) − d |.  The LN foot point of q is found by Gauss–Newton (crossing
+    element edges) from each of the ``starts`` nearest dense LN samples; the least distance
+    wins (a single start can stop at a local minimum on an element edge, which
+    overestimates the error)."""
     from scipy.spatial import cKDTree
 
     from lnsurf_cad.convert.measure import ln_points, sample_betas
@@ -96,9 +102,11 @@ def ln_offset_error(res, src, d, uv, q):
     elem = np.repeat(np.arange(T), len(betas))
     beta = np.tile(betas, (T, 1))
     x, _ = ln_points(s, elem, beta)
-    _, j = cKDTree(x).query(q)
+    _, j = cKDTree(x).query(q, k=starts)
+    j = j.reshape(-1)
     nb = element_neighbours(s)
-    _, dist = project_to_ln(s, elem[j], beta[j], q, nb)
+    _, dist = project_to_ln(s, elem[j], beta[j], np.repeat(q, starts, axis=0), nb)
+    dist = dist.reshape(len(q), starts).min(axis=1)
     return float(np.abs(dist - abs(d)).max())
 
 
@@ -122,12 +130,18 @@ def occt_face_error(shape, q):
 
 
 def step_roundtrip(bodies, tmp):
-    """Write, measure size, read back, check validity."""
+    """Write (``(name, shape)`` pairs through OCCT's writer, or ShellDescriptions through
+    the native writer, as the command line does), measure the size, read back, check
+    validity."""
     from lnsurf_cad.occ import read_step, write_step
+    from lnsurf_cad.step_writer import write_step_native
 
     path = os.path.join(tmp, "b.step")
     t = time.perf_counter()
-    write_step(bodies, path)
+    if isinstance(bodies[0], tuple):
+        write_step(bodies, path)
+    else:
+        write_step_native(bodies, path)
     t_write = time.perf_counter() - t
     size = os.path.getsize(path) / 1e6
     back = read_step(path)
@@ -161,11 +175,10 @@ def poles_of(shape) -> int:
 def compare(faces, tols_rel, dists_rel, tmp):
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace
     from OCP.Geom import Geom_OffsetSurface, Geom_RectangularTrimmedSurface
-    from OCP.GeomAbs import GeomAbs_C2
+    from OCP.GeomAbs import GeomAbs_C1
     from OCP.GeomConvert import GeomConvert_ApproxSurface
 
     from lnsurf_cad.ln.offset import forward_error
-    from lnsurf_cad.occ import build_shell
 
     rows = []
     for name, face in faces:
@@ -190,15 +203,16 @@ def compare(faces, tols_rel, dists_rel, tmp):
                 d = dr * L
                 t = time.perf_counter()
                 off = fam.at(d)
-                shell = build_shell(off.to_shell_description(f"offset {d:g}"))
+                desc = off.to_shell_description(f"offset {d:g}")
                 t_off = time.perf_counter() - t
                 uv, _, q = true_offset_points(src, d)
                 err = ln_offset_error(res, src, d, uv, q)
-                size_mb, valid, _ = step_roundtrip([(f"offset {d:g}", shell)], tmp)
-                nf = 6 * res.elements
+                size_mb, valid, _ = step_roundtrip([desc], tmp)
+                nf = sum(b.n_faces for b in desc.blocks)
+                npoles = sum(int(np.prod(b.poles.shape[:3])) for b in desc.blocks)
                 rows.append(dict(face=name, d=d, method=f"LN tol {tol:.1e}",
-                                 time=t_conv + t_fam / len(dists_rel) + t_off, faces=nf,
-                                 poles=nf * 121, mb=size_mb, err=err,
+                                 time=t_conv + t_fam / len(dists_rel) + t_off,
+                                 faces=nf, poles=npoles, mb=size_mb, err=err,
                                  vs_base=forward_error(off)[1], valid=valid, family="LN",
                                  note=f"{res.elements} el., dev {rep.max_deviation:.1e}"))
         for dr in dists_rel:
@@ -220,7 +234,7 @@ def compare(faces, tols_rel, dists_rel, tmp):
                 u0, u1, v0, v1 = src.uv_bounds
                 srf = Geom_RectangularTrimmedSurface(src.surface, u0, u1, v0, v1)
                 offs = Geom_OffsetSurface(srf, d * src.sign)
-                ap = GeomConvert_ApproxSurface(offs, atol * L, GeomAbs_C2, GeomAbs_C2, 14, 14,
+                ap = GeomConvert_ApproxSurface(offs, atol * L, GeomAbs_C1, GeomAbs_C1, 14, 14,
                                                400, 0)
                 ok = ap.HasResult()
                 t_ap = time.perf_counter() - t
@@ -293,12 +307,15 @@ def scaling(sizes, step_limit, tmp, profile_at=10000):
                     fam.at(1.0).to_shell_description("offset 1"))
 
         descs = stage("descriptions", describe)
-        mb = float("nan")
+        from lnsurf_cad.step_writer import write_step_native
+
+        path = os.path.join(tmp, "s.step")
+        stage("STEP native", write_step_native, list(descs), path)
+        mb = os.path.getsize(path) / 1e6
+        os.remove(path)
         if len(F) <= step_limit:
             shells = stage("OCCT shells", lambda descs=descs: [build_shell(d) for d in descs])
-            path = os.path.join(tmp, "s.step")
-            stage("STEP write", write_step, [("base", shells[0]), ("offset 1", shells[1])], path)
-            mb = os.path.getsize(path) / 1e6
+            stage("STEP OCCT", write_step, [("base", shells[0]), ("offset 1", shells[1])], path)
             os.remove(path)
         if prof:
             prof.disable()
@@ -315,7 +332,7 @@ def scaling(sizes, step_limit, tmp, profile_at=10000):
 def table_compare(rows):
     out = ["| face | d | method | time s | faces | poles | STEP MB | error vs true offset | "
            "vs its base | valid (STEP) | note |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|---|---|---|---|---|---|---|---|---|"]  # time: no STEP writing
     for r in rows:
         vb = "—" if not np.isfinite(r["vs_base"]) else f"{r['vs_base']:.1e}"
         out.append(f"| {r['face']} | {r['d']:.3g} | {r['method']} | {r['time']:.3f} | "
@@ -326,7 +343,7 @@ def table_compare(rows):
 
 def table_scaling(rows):
     names = ["sample+mesh", "LN core", "measure", "offset family", "descriptions",
-             "OCCT shells", "STEP write"]
+             "STEP native", "OCCT shells", "STEP OCCT"]
     out = ["| triangles | " + " | ".join(f"{n} s" for n in names) + " | STEP MB | peak RSS MB |",
            "|---" * (len(names) + 3) + "|"]
     for r in rows:

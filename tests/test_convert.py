@@ -384,3 +384,15 @@ def test_cli_native_writer_refuses_kept_faces(cli, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "native" in err and "kept" in err
     assert not out.exists()
+
+
+def test_kept_sphere_with_a_pole_gets_its_exact_offset():
+    """Ball.brep face 9 (a sphere face through a pole): OCCT's join offset fails on it, the
+    fallback (OCCT's simple offset) gives the exact offset sphere."""
+    src = S.OccShape(S.read_shape(_data("Ball.brep")))
+    f = src.faces[9]
+    assert f.kind == "sphere"
+    for d in (0.5, -0.5):
+        shape, how = S.offset_kept_face(f, d)
+        assert shape is not None and how == "analytic sphere (exact)"
+        assert S.is_valid(shape) and S.offset_face_error(f, shape, d) < 1e-9

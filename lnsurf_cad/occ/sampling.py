@@ -379,15 +379,24 @@ def offset_kept_face(face: OccFace, distance: float):
         tr = gp_Trsf()
         tr.SetTranslation(gp_Vec(*(distance * n)))
         return BRepBuilderAPI_Transform(face.face, tr, True).Shape(), "translated plane (exact)"
-    mk = BRepOffsetAPI_MakeOffsetShape()
-    try:
-        mk.PerformByJoin(face.face, float(distance), 1e-7, BRepOffset_Skin, False, False,
-                         GeomAbs_Arc)
-        if not mk.IsDone():
-            return None, "OCCT offset failed"
-        shape = mk.Shape()
-    except Exception as exc:  # noqa: BLE001 - OCCT raises Standard_Failure subclasses
-        return None, f"OCCT offset failed ({type(exc).__name__})"
+    shape, why = None, "OCCT offset failed"
+    # the join algorithm first; where it fails (e.g. a sphere face with a pole), OCCT's
+    # simple offset (offset surface per face, edges rebuilt), which has no joins to make
+    for how in ("join", "simple"):
+        mk = BRepOffsetAPI_MakeOffsetShape()
+        try:
+            if how == "join":
+                mk.PerformByJoin(face.face, float(distance), 1e-7, BRepOffset_Skin, False,
+                                 False, GeomAbs_Arc)
+            else:
+                mk.PerformBySimple(face.face, float(distance))
+            if mk.IsDone() and not mk.Shape().IsNull():
+                shape = mk.Shape()
+                break
+        except Exception as exc:  # noqa: BLE001 - OCCT raises Standard_Failure subclasses
+            why = f"OCCT offset failed ({type(exc).__name__})"
+    if shape is None:
+        return None, why
     faces = shape_faces(shape)
     kinds = sorted({_KINDS.get(BRepAdaptor_Surface(f).GetType(), "other") for f in faces})
     exact = all(k in ANALYTIC_OFFSET for k in kinds)
