@@ -155,9 +155,14 @@ def _gn_ln(surface, elem, beta, p):
 
 
 def _gn_ln_steps(surface, elem, beta, p):
+    beta = np.array(beta, float, copy=True)
+    active = np.arange(len(p))  # points still moving (converged ones drop out)
     for _ in range(_GN_ITER):
-        x, _, d1, d2 = ln_points(surface, elem, beta, derivatives=True)
-        r = p - x
+        if not len(active):
+            break
+        e, bt = elem[active], beta[active]
+        x, _, d1, d2 = ln_points(surface, e, bt, derivatives=True)
+        r = p[active] - x
         a, b, c = (d1 * d1).sum(1), (d1 * d2).sum(1), (d2 * d2).sum(1)
         g1, g2 = (d1 * r).sum(1), (d2 * r).sum(1)
         det = a * c - b * b
@@ -167,11 +172,11 @@ def _gn_ln_steps(surface, elem, beta, p):
         s1, s2 = np.clip(s1, -0.5, 0.5), np.clip(s2, -0.5, 0.5)
         s1 = np.where(np.isfinite(s1), s1, 0.0)
         s2 = np.where(np.isfinite(s2), s2, 0.0)
-        beta = beta + np.stack([-s1 - s2, s1, s2], axis=1)
-        beta = np.clip(beta, 0.0, None)
-        beta /= beta.sum(axis=1, keepdims=True)
-        if max(np.abs(s1).max(initial=0), np.abs(s2).max(initial=0)) < 1e-13:
-            break
+        bt = bt + np.stack([-s1 - s2, s1, s2], axis=1)
+        bt = np.clip(bt, 0.0, None)
+        bt /= bt.sum(axis=1, keepdims=True)
+        beta[active] = bt
+        active = active[np.maximum(np.abs(s1), np.abs(s2)) >= 1e-13]
     x, _ = ln_points(surface, elem, beta)
     return beta, np.linalg.norm(p - x, axis=1)
 

@@ -174,6 +174,7 @@ class OccFace(FaceSource):
             TopExp.MapShapes_s(face, TopAbs_VERTEX, vertex_map)
         self.boundary = self._boundary(edge_map, vertex_map)
         self.analytic_offset = self.kind in ANALYTIC_OFFSET or self.planar
+        self._fast = _numpy_surface(self.surface)
 
     # ------------------------------------------------------------------ interface
     @property
@@ -191,6 +192,10 @@ class OccFace(FaceSource):
     def eval(self, uv):
         t = time.perf_counter()
         uv = np.asarray(uv, float).reshape(-1, 2)
+        if self._fast is not None:  # B-spline/Bézier: numpy evaluation (checked vs OCCT)
+            out = self._fast.d1(uv)
+            self.seconds += time.perf_counter() - t
+            return out
         p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
         d1, pc, uc, vc = self.surface.D1, p.Coord, du.Coord, dv.Coord
         rows = []
@@ -359,6 +364,59 @@ def project_points(face: OccFace, points: np.ndarray) -> np.ndarray:
         proj.Perform(gp_Pnt(x, y, z))
         out[i] = proj.LowerDistance() if proj.NbPoints() else np.nan
     return out
+
+
+def _occt_d1(surface, uv):
+    p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
+    rows = []
+    for u, v in np.asarray(uv, float).tolist():
+        surface.D1(u, v, p, du, dv)
+        rows.append(p.Coord() + du.Coord() + dv.Coord())
+    out = np.array(rows, float).reshape(-1, 9)
+    return out[:, :3], out[:, 3:6], out[:, 6:]
+
+
+def _numpy_surface(surface):
+    """A :class:`lnsurf_cad.bspline.BSplineSurface` with the data of a non-periodic
+    B-spline or Bézier surface, or None (other kinds, or a mismatch with OCCT's own D1 at
+    test points beyond 1e-12 relative: then OCCT evaluates every point)."""
+    from OCP.Geom import Geom_BezierSurface, Geom_BSplineSurface
+
+    from lnsurf_cad.bspline import BSplineSurface
+
+    if isinstance(surface, Geom_BSplineSurface):
+        if surface.IsUPeriodic() or surface.IsVPeriodic():
+            return None
+        nu, nv = surface.NbUPoles(), surface.NbVPoles()
+        ku = np.array([surface.UKnot(i) for i in range(1, surface.NbUKnots() + 1)])
+        mu = np.array([surface.UMultiplicity(i) for i in range(1, surface.NbUKnots() + 1)])
+        kv = np.array([surface.VKnot(i) for i in range(1, surface.NbVKnots() + 1)])
+        mv = np.array([surface.VMultiplicity(i) for i in range(1, surface.NbVKnots() + 1)])
+        du, dv = surface.UDegree(), surface.VDegree()
+    elif isinstance(surface, Geom_BezierSurface):
+        nu, nv = surface.NbUPoles(), surface.NbVPoles()
+        du, dv = nu - 1, nv - 1
+        ku = kv = np.array([0.0, 1.0])
+        mu, mv = np.array([nu, nu]), np.array([nv, nv])
+    else:
+        return None
+    poles = np.array([[surface.Pole(i, j).Coord() for j in range(1, nv + 1)]
+                      for i in range(1, nu + 1)], float)
+    rational = surface.IsURational() or surface.IsVRational()
+    weights = (np.array([[surface.Weight(i, j) for j in range(1, nv + 1)]
+                         for i in range(1, nu + 1)], float) if rational else None)
+    fast = BSplineSurface(poles, weights, ku, mu, kv, mv, du, dv)
+    a, b, c, d = surface.Bounds()
+    g = np.random.default_rng(0).random((16, 2))
+    uv = np.column_stack([a + (b - a) * g[:, 0], c + (d - c) * g[:, 1]])
+    uv = np.vstack([uv, [[a, c], [b, d], [a, d], [b, c]]])
+    ref = _occt_d1(surface, uv)
+    got = fast.d1(uv)
+    for r, x in zip(ref, got, strict=True):
+        scale = max(1.0, float(np.abs(r).max()))
+        if not np.all(np.abs(r - x) <= 1e-12 * scale):
+            return None
+    return fast
 
 
 def offset_kept_face(face: OccFace, distance: float):
