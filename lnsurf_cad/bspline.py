@@ -21,15 +21,15 @@ def _flat_knots(knots: np.ndarray, mults: np.ndarray) -> np.ndarray:
 
 
 def _basis_d1(flat: np.ndarray, degree: int, t: np.ndarray):
-    """Spans and the non-zero basis functions and first derivatives at t.
+    """Spans and the non-zero basis functions and first derivatives at t (at a knot: the
+    span to its right; OCCT's convention too).
 
     Returns:
         (span (M,), N (M, p+1), dN (M, p+1)): N[:, j] is N_{span-p+j, p}(t).
     """
     p = degree
     n_ctrl = len(flat) - p - 1
-    lo, hi = flat[p], flat[n_ctrl]
-    t = np.clip(t, lo, hi)
+    # outside [flat[p], flat[n_ctrl]] the end spans' polynomials are extended (as OCCT does)
     span = np.searchsorted(flat, t, side="right") - 1
     span = np.clip(span, p, n_ctrl - 1)
     M = len(t)
