@@ -42,8 +42,8 @@ import pstats
 import resource
 import sys
 import tempfile
+import threading
 import time
-import tracemalloc
 
 import numpy as np
 
@@ -59,7 +59,35 @@ RESULTS = os.path.join(HERE, "results")
 
 
 def rss_mb() -> float:
+    """Peak resident set size of this process so far (MB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _rss_now() -> float:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+class PeakRSS:
+    """Peak resident memory above the start while the block runs (MB), sampled every 5 ms
+    by a thread (no allocation hooks: the timings stay undisturbed)."""
+
+    def __enter__(self):
+        self.base = self.peak = _rss_now()
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+        return self
+
+    def _run(self):
+        while not self._stop.wait(0.005):
+            self.peak = max(self.peak, _rss_now())
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._t.join()
+        self.peak = max(self.peak, _rss_now())
+        self.growth = self.peak - self.base
 
 
 # --------------------------------------------------------------------------- faces
@@ -260,72 +288,72 @@ def compare(faces, tols_rel, dists_rel, tmp):
 
 
 # --------------------------------------------------------------------------- part 2
-def scaling(sizes, step_limit, tmp, profile_at=10000):
+def pipeline(face, n, tmp, stage, occt: bool):
+    """One uniform conversion of about n triangles, stage by stage (``stage(name, f, *a)``
+    runs and records one stage); returns (triangles, STEP MB of the native file)."""
     from lnsurf_cad.convert.measure import measure
     from lnsurf_cad.convert.meshing import ConversionMesh
     from lnsurf_cad.convert.pipeline import _build, _spacing_for_count
     from lnsurf_cad.ln.offset import offset_family
     from lnsurf_cad.occ import build_shell, write_step
+    from lnsurf_cad.step_writer import write_step_native
 
+    src = S.OccShape(face).faces[0]
+
+    def sample():
+        cm = ConversionMesh([src], np.radians(0.05))
+        hs = _spacing_for_count(cm.metrics, [src], n)
+        cm.plan_edges(hs)
+        cm.init_face(0, hs[0])
+        cm.triangulate([0])
+        return cm.assemble([0])
+
+    V, F, N, ids, tf, uv = stage("sample+mesh", sample)
+    _, surf = stage("LN core", _build, V, F, N, False)
+    stage("measure", measure, surf, [src], tf, uv, 1)
+    fam = stage("offset family", offset_family, surf)
+
+    def describe():
+        return (surf.to_shell_description("base"), fam.at(1.0).to_shell_description("offset 1"))
+
+    descs = stage("descriptions", describe)
+    path = os.path.join(tmp, "s.step")
+    stage("STEP native", write_step_native, list(descs), path)
+    mb = os.path.getsize(path) / 1e6
+    os.remove(path)
+    if occt:
+        shells = stage("OCCT shells", lambda: [build_shell(d) for d in descs])
+        stage("STEP OCCT", write_step, [("base", shells[0]), ("offset 1", shells[1])], path)
+        os.remove(path)
+    return len(F), mb
+
+
+def scaling(sizes, step_limit, tmp, profile_at=10000):
+    """Time and peak memory per stage for each size; then one extra run at ``profile_at``
+    under cProfile (the command line's path: native STEP, no OCCT shells)."""
     face = S.bspline_bump_face()
     rows = []
-    prof_text = ""
     for n in sizes:
-        src = S.OccShape(face).faces[0]
-        stages = {}
-        mem = {}
+        stages, mem = {}, {}
 
-        def stage(name, f, *a, stages=stages, mem=mem, **k):
-            tracemalloc.start()
-            r0 = rss_mb()
-            t = time.perf_counter()
-            out = f(*a, **k)
-            stages[name] = time.perf_counter() - t
-            _, peak = tracemalloc.get_traced_memory()
-            tracemalloc.stop()
-            mem[name] = (peak / 1e6, rss_mb() - r0)
+        def stage(name, f, *a, stages=stages, mem=mem):
+            with PeakRSS() as m:
+                t = time.perf_counter()
+                out = f(*a)
+                stages[name] = time.perf_counter() - t
+            mem[name] = m.growth
             return out
 
-        prof = cProfile.Profile() if n == profile_at else None
-        if prof:
-            prof.enable()
-
-        def sample(src=src, n=n):
-            cm = ConversionMesh([src], np.radians(0.05))
-            hs = _spacing_for_count(cm.metrics, [src], n)
-            cm.plan_edges(hs)
-            cm.init_face(0, hs[0])
-            cm.triangulate([0])
-            return cm.assemble([0])
-
-        V, F, N, ids, tf, uv = stage("sample+mesh", sample)
-        _, surf = stage("LN core", _build, V, F, N, False)
-        stage("measure", measure, surf, [src], tf, uv, 1)
-        fam = stage("offset family", offset_family, surf)
-        def describe(surf=surf, fam=fam):
-            return (surf.to_shell_description("base"),
-                    fam.at(1.0).to_shell_description("offset 1"))
-
-        descs = stage("descriptions", describe)
-        from lnsurf_cad.step_writer import write_step_native
-
-        path = os.path.join(tmp, "s.step")
-        stage("STEP native", write_step_native, list(descs), path)
-        mb = os.path.getsize(path) / 1e6
-        os.remove(path)
-        if len(F) <= step_limit:
-            shells = stage("OCCT shells", lambda descs=descs: [build_shell(d) for d in descs])
-            stage("STEP OCCT", write_step, [("base", shells[0]), ("offset 1", shells[1])], path)
-            os.remove(path)
-        if prof:
-            prof.disable()
-            s = io.StringIO()
-            pstats.Stats(prof, stream=s).sort_stats("tottime").print_stats(14)
-            prof_text = s.getvalue()
-        rows.append(dict(tri=len(F), sub=3 * len(F), stages=stages, mem=mem, mb=mb,
-                         rss=rss_mb()))
-        print(f"done scaling {len(F)}", file=sys.stderr)
-    return rows, prof_text
+        tri, mb = pipeline(face, n, tmp, stage, occt=n <= step_limit)
+        rows.append(dict(tri=tri, sub=3 * tri, stages=stages, mem=mem, mb=mb, rss=rss_mb()))
+        print(f"done scaling {tri}", file=sys.stderr)
+    prof = cProfile.Profile()
+    prof.enable()
+    pipeline(face, profile_at, tmp, lambda name, f, *a: f(*a), occt=False)
+    prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(16)
+    return rows, out.getvalue()
 
 
 # --------------------------------------------------------------------------- output
@@ -350,12 +378,10 @@ def table_scaling(rows):
         cells = [f"{r['stages'][n]:.2f}" if n in r["stages"] else "—" for n in names]
         out.append(f"| {r['tri']} | " + " | ".join(cells) + f" | {r['mb']:.1f} | {r['rss']:.0f} |")
     out.append("")
-    out.append("| triangles | " + " | ".join(f"{n} MB (numpy peak / RSS growth)" for n in names)
-               + " |")
+    out.append("| triangles | " + " | ".join(f"{n} MB" for n in names) + " |")
     out.append("|---" * (len(names) + 1) + "|")
     for r in rows:
-        cells = [f"{r['mem'][n][0]:.0f} / {r['mem'][n][1]:.0f}" if n in r["mem"] else "—"
-                 for n in names]
+        cells = [f"{r['mem'][n]:.0f}" if n in r["mem"] else "—" for n in names]
         out.append(f"| {r['tri']} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
@@ -427,7 +453,9 @@ def main():
             print(t)
             print(prof)
             md += ["## Scaling (uniform conversions of the dome, no refinement)\n", t, "",
-                   "### cProfile, 10k run (tottime)\n", "```", prof.strip(), "```", ""]
+                   "Memory: peak resident memory above the stage's start (MB), sampled every "
+                   "5 ms.\n", "### cProfile, 10k run, command-line path (tottime)\n", "```",
+                   prof.strip(), "```", ""]
     with open(os.path.join(RESULTS, "convert_vs_occt.md"), "w") as fh:
         fh.write("\n".join(md) + "\n")
 
