@@ -205,3 +205,27 @@ def test_repair_reports_counts_on_coarse_mesh():
     assert any("repaired" in note for note in s1.notes)
     ok = s1.status < FOLDED
     assert s1.ln_residual[ok].max() < 1e-10
+
+
+def test_batched_centre_lp_matches_linprog():
+    """The vectorised vertex enumeration of the centre-normal LP reaches linprog's optimum
+    (same L1 cost, feasible with a positive margin) and is infeasible exactly where
+    linprog is."""
+    from lnsurf_cad.ln.build import _lp_alpha
+    from lnsurf_cad.ln.centre_lp import lp_alphas
+
+    rng = np.random.default_rng(11)
+    J = rng.normal(size=(150, 6, 3)) + 1.5 * rng.random((150, 1, 1))
+    got = lp_alphas(J)
+    n_feasible = 0
+    for i in range(len(J)):
+        ref = _lp_alpha(J[i])
+        if ref is None:
+            assert np.isnan(got[i]).all()
+            continue
+        n_feasible += 1
+        assert np.isclose(got[i].sum(), 1.0, atol=1e-12)
+        assert (J[i] @ got[i] > 0).all()
+        assert (got[i] >= -1 - 1e-9).all() and (got[i] <= 2 + 1e-9).all()
+        assert abs(np.abs(got[i] - 1 / 3).sum() - np.abs(ref - 1 / 3).sum()) < 1e-9
+    assert 30 < n_feasible < len(J)

@@ -21,6 +21,7 @@ from ..bernstein import elevate_curve
 from ..errors import ConstructionError
 from . import regularity as rg
 from .boundary import edge_cubics
+from .centre_lp import lp_alphas
 from .macro import solve_elements
 from .surface import (
     FAILED,
@@ -270,7 +271,8 @@ def _centre_lp_alphas(fixed, m) -> np.ndarray:
     """LP choice of the centre-normal weights α for elements (fixed points, normals m).
 
     J at the element's outer corners is linear in α (ln-regularity.md): it is measured
-    at three α samples, then the LP of :func:`_lp_alpha` runs per element.  Elements
+    at three α samples, then the LP of :func:`_lp_alpha` is solved for all elements at
+    once (:func:`lnsurf_cad.ln.centre_lp.lp_alphas`, same optimum).  Elements
     without a feasible direction keep α = 1/3 (returned as NaN rows).
     """
     samples = []
@@ -280,11 +282,8 @@ def _centre_lp_alphas(fixed, m) -> np.ndarray:
     Js = np.stack(samples, axis=2)  # (F, 6, 3): corner values at the three samples
     Jmat = Js @ np.linalg.inv(_ALPHA_SAMPLES.T)  # corner values = Jmat @ α
     out = np.full((len(fixed), 3), np.nan)
-    for i in range(len(fixed)):
-        if np.isfinite(Jmat[i]).all():
-            a = _lp_alpha(Jmat[i])
-            if a is not None:
-                out[i] = a
+    fin = np.isfinite(Jmat).all(axis=(1, 2))
+    out[fin] = lp_alphas(Jmat[fin])  # the LP of _lp_alpha, exact and batched
     return out
 
 

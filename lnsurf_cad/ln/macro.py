@@ -275,15 +275,21 @@ def _solve_or_nan(M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         return out
 
 
+_CONTROLLER: list = []  # threadpoolctl's controller, made once (scanning the loaded
+# libraries costs 0.2-2 ms, more than a small batch's solve)
+
+
 def _one_blas_thread():
     """Limit BLAS threads around small batched solves (they are 20-60× slower threaded)."""
     try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency (not in FreeCAD)
         import contextlib
 
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
 
 
 def elevate_edges(cubics: np.ndarray) -> np.ndarray:
