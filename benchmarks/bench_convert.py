@@ -14,6 +14,7 @@ Per face and offset distance d:
 * OCCT ``Geom_OffsetSurface`` → ``GeomConvert_ApproxSurface`` at 1e-3, 1e-5, 1e-7.
 
 Errors are measured here, not taken from OCCT: at 3,000 random points p of the ORIGINAL face
+and 1,000 random points on its boundary curves,
 with its unit normal n, q = p + d·n is the true offset point; the error is the distance
 from q to the offset surface (for the LN offset: | dist(q, LN base) − d |, exact for a
 regular offset since its points are y + d·N(y); for OCCT's surfaces: projection).  So the
@@ -102,24 +103,39 @@ def base_faces(quick: bool):
     return out
 
 
-def true_offset_points(src, d, n=3000, seed=7):
+def true_offset_points(src, d, n=3000, n_border=1000, seed=7):
     """q = p + d·n at ``n`` random points p of the original face (uniform in its uv box,
-    those inside the trims kept), with p and uv.  Random, not a grid: a regular grid can
-    coincide with the conversion's sample points, where the LN surface interpolates the
-    face exactly, and would understate its error."""
+    those inside the trims kept) and ``n_border`` random points on its boundary curves,
+    with p and uv.  Random, not a grid: a regular grid can coincide with the conversion's
+    sample points, where the LN surface interpolates the face exactly, and would
+    understate its error.  The border is sampled on its own because the conversion's
+    largest deviations sit there (the LN border curves between boundary samples)."""
     u0, u1, v0, v1 = src.uv_bounds
     rng = np.random.default_rng(seed)
     uv = rng.random((n, 2)) * [u1 - u0, v1 - v0] + [u0, v0]
     uv = uv[src.inside(uv)]
+    curves = [c for c in src.boundary if not c.degenerate]
+    if curves and n_border:
+        pick = rng.integers(len(curves), size=n_border)
+        lam = rng.random(n_border)
+        border = np.empty((n_border, 2))
+        for k, c in enumerate(curves):
+            sel = pick == k
+            if sel.any():
+                t = c.t0 + (c.t1 - c.t0) * lam[sel]
+                border[sel] = c.uv(t)
+        uv = np.vstack([uv, border])
     p, _, _ = src.eval(uv)
     return uv, p, p + d * src.normals(uv)
 
 
 def ln_offset_error(res, src, d, uv, q, starts: int = 6):
-    """| dist(q, LN base) − d |.  The LN foot point of q is found by Gauss–Newton (crossing
-    element edges) from each of the ``starts`` nearest dense LN samples; the least distance
-    wins (a single start can stop at a local minimum on an element edge, which
-    overestimates the error)."""
+    """Distance from q to the LN offset surface {y + d·N(y)}: the LN foot point y* of q is
+    found by Gauss–Newton (crossing element edges) from each of the ``starts`` nearest
+    dense LN samples (the least distance wins: one start can stop at a local minimum on
+    an element edge); the error is |q − (y* + d·N(y*))|.  Inside, that is |dist(q, LN) − d|;
+    at the border it also counts a gap between the LN border and the face border (where
+    |dist − d| would hide it for d larger than the gap)."""
     from scipy.spatial import cKDTree
 
     from lnsurf_cad.convert.measure import ln_points, sample_betas
@@ -133,9 +149,12 @@ def ln_offset_error(res, src, d, uv, q, starts: int = 6):
     _, j = cKDTree(x).query(q, k=starts)
     j = j.reshape(-1)
     nb = element_neighbours(s)
-    _, dist = project_to_ln(s, elem[j], beta[j], np.repeat(q, starts, axis=0), nb)
-    dist = dist.reshape(len(q), starts).min(axis=1)
-    return float(np.abs(dist - abs(d)).max())
+    qq = np.repeat(q, starts, axis=0)
+    b, dist, el = project_to_ln(s, elem[j], beta[j], qq, nb, return_elements=True)
+    y, n = ln_points(s, el, b)
+    err = np.linalg.norm(qq - (y + d * n), axis=1)
+    best = np.argmin(dist.reshape(len(q), starts), axis=1)
+    return float(err.reshape(len(q), starts)[np.arange(len(q)), best].max())
 
 
 def occt_face_error(shape, q):

@@ -191,15 +191,17 @@ def element_neighbours(surface) -> np.ndarray:
     return np.where(other[..., 0] == me, other[..., 1], other[..., 0])
 
 
-def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3):
+def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3,
+                  return_elements: bool = False):
     """Closest points to p (M, 3) on the LN macro elements ``elem`` (Gauss–Newton over the
     element's barycentric coordinates, clamped to the element; where it stops on an edge
     or a corner, it continues in the elements across those edges, up to ``walks`` times).
-    Returns (β, distances) (β in the element where the best point was found)."""
+    Returns (β, distances) (β in the element where the best point was found), and those
+    elements too with ``return_elements``."""
     elem = np.asarray(elem).copy()
     beta, d = _gn_ln(surface, elem, np.array(beta0, float, copy=True), p)
     if neighbours is None:
-        return beta, d
+        return (beta, d, elem) if return_elements else (beta, d)
     F = surface.faces
     for _ in range(walks):
         on = beta <= 1e-12
@@ -234,7 +236,7 @@ def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3):
             if not seen[q] and d2[j] < d[q]:
                 seen[q] = True
                 d[q], beta[q], elem[q] = d2[j], b2[j], t2[j]
-    return beta, d
+    return (beta, d, elem) if return_elements else (beta, d)
 
 
 def _angle(a, b):
