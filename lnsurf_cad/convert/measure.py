@@ -191,11 +191,20 @@ def element_neighbours(surface) -> np.ndarray:
     return np.where(other[..., 0] == me, other[..., 1], other[..., 0])
 
 
+def _vertex_fans(faces, n_vertices):
+    """CSR lists of the elements around each vertex: (elements, start)."""
+    order = np.argsort(faces.ravel(), kind="stable")
+    counts = np.bincount(faces.ravel(), minlength=n_vertices)
+    return order // 3, np.concatenate([[0], np.cumsum(counts)])
+
+
 def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3,
                   return_elements: bool = False):
     """Closest points to p (M, 3) on the LN macro elements ``elem`` (Gauss–Newton over the
-    element's barycentric coordinates, clamped to the element; where it stops on an edge
-    or a corner, it continues in the elements across those edges, up to ``walks`` times).
+    element's barycentric coordinates, clamped to the element).  Where it stops on an
+    edge, it continues in the element across that edge; where it stops at a corner, in
+    every other element around that vertex (from just inside them: started exactly on
+    the shared point, the clamped iteration cannot leave it); up to ``walks`` times.
     Returns (β, distances) (β in the element where the best point was found), and those
     elements too with ``return_elements``."""
     elem = np.asarray(elem).copy()
@@ -203,11 +212,13 @@ def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3,
     if neighbours is None:
         return (beta, d, elem) if return_elements else (beta, d)
     F = surface.faces
+    fans = None
     for _ in range(walks):
         on = beta <= 1e-12
+        n_on = on.sum(axis=1)
         cand_w, cand_t2, cand_start = [], [], []
-        for i in range(3):
-            w = np.nonzero(on[:, i] & (neighbours[elem, i] >= 0))[0]
+        for i in range(3):  # on edge i (opposite corner i): the neighbour across it
+            w = np.nonzero(on[:, i] & (n_on == 1) & (neighbours[elem, i] >= 0))[0]
             if not len(w):
                 continue
             t, t2 = elem[w], neighbours[elem[w], i]
@@ -219,6 +230,24 @@ def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3,
             start /= np.maximum(start.sum(axis=1, keepdims=True), 1e-300)
             cand_w.append(w)
             cand_t2.append(t2)
+            cand_start.append(0.9 * start + 0.1 / 3)
+        corner = np.nonzero(n_on == 2)[0]
+        if len(corner):  # at a vertex: every other element around it
+            if fans is None:
+                fans = _vertex_fans(F, int(F.max()) + 1)
+            fan_el, fan_start = fans
+            v = F[elem[corner], np.argmax(~on[corner], axis=1)]
+            cnt = fan_start[v + 1] - fan_start[v]
+            w = np.repeat(corner, cnt)
+            first = np.repeat(fan_start[v] - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt)
+            t2 = fan_el[first + np.arange(len(w))]
+            keep = t2 != elem[w]
+            w, t2 = w[keep], t2[keep]
+            pos = np.argmax(F[t2] == np.repeat(v, cnt)[keep][:, None], axis=1)
+            start = np.full((len(w), 3), 0.05)
+            start[np.arange(len(w)), pos] = 0.9
+            cand_w.append(w)
+            cand_t2.append(t2)
             cand_start.append(start)
         if not cand_w:
             break
@@ -228,14 +257,12 @@ def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3,
         better = d2 < d[w] - 1e-15
         if not better.any():
             break
-        # keep the best candidate per point
-        order = np.argsort(d2)
-        seen = np.zeros(len(p), bool)
-        for j in order[better[order]]:
-            q = w[j]
-            if not seen[q] and d2[j] < d[q]:
-                seen[q] = True
-                d[q], beta[q], elem[q] = d2[j], b2[j], t2[j]
+        # keep the best improving candidate per point
+        j = np.nonzero(better)[0]
+        j = j[np.lexsort((d2[j], w[j]))]
+        j = j[np.concatenate([[True], w[j][1:] != w[j][:-1]])]
+        q = w[j]
+        d[q], beta[q], elem[q] = d2[j], b2[j], t2[j]
     return (beta, d, elem) if return_elements else (beta, d)
 
 
