@@ -28,8 +28,9 @@ family, shell descriptions, the native STEP writer; OCCT shells and OCCT's STEP 
 up to ``--step-limit`` triangles, default 10,000), and the cProfile top entries of the
 10k run.  Each conversion writes the base and its offset at d = 1 into one file.
 
-Writes benchmarks/results/convert_vs_occt.png (error vs time and vs poles) and
-benchmarks/results/convert_vs_occt.md (the tables).
+Writes benchmarks/results/convert_vs_occt.png (error vs time and vs poles),
+benchmarks/results/convert_vs_occt.md (part 1) and benchmarks/results/convert_scaling.md
+(part 2); ``--no-scaling`` / ``--no-compare`` run one part.
 """
 
 from __future__ import annotations
@@ -426,14 +427,14 @@ def plot(rows, path):
                         alpha=0.8)
         axes[1].scatter([max(r["poles"], 1) for r in rs], err, marker=mk, c=col, label=label,
                         alpha=0.8)
-    for ax, xl in zip(axes, ("time (s): conversion + offset + OCCT shell", "poles of the offset"),
+    for ax, xl in zip(axes, ("time (s): conversion + offset, no STEP", "poles of the offset"),
                       strict=True):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(xl)
         ax.set_ylabel("max distance to the true offset p + d·n of the original face")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=8, loc="upper right")
+    axes[0].legend(fontsize=8, loc="center right")
     fig.suptitle("Offsets of CAD faces: LN conversion (exact rational offsets) vs OCCT "
                  f"(procedural values shown at ≥ {floor:g})")
     fig.tight_layout()
@@ -455,14 +456,15 @@ def main():
     head = (f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
             f"python {platform.python_version()}, numpy {np.__version__}")
     print(head)
-    md = [f"# Convert vs OCCT offsets\n\n{head}\n"]
     with tempfile.TemporaryDirectory() as tmp:
         if not args.no_compare:
             rows = compare(base_faces(args.quick), (1e-3, 1e-4), (0.02, 0.05, 0.1), tmp)
             t = table_compare(rows)
             print(t)
-            md += ["## Comparison (L = face size; tolerances 1e-3·L and 1e-4·L; d = 0.02, 0.05, "
-                   "0.1·L)\n", t, ""]
+            md = [f"# Convert vs OCCT offsets\n\n{head}\n",
+                  "## Comparison (L = face size; tolerances 1e-3·L and 1e-4·L; d = 0.02, 0.05, "
+                  "0.1·L)\n", t, ""]
+            _write(os.path.join(RESULTS, "convert_vs_occt.md"), md)
             png = os.path.join(RESULTS, "convert_vs_occt.png")
             plot(rows, png)
             print(f"plot: {png}")
@@ -471,12 +473,17 @@ def main():
             t = table_scaling(srows)
             print(t)
             print(prof)
-            md += ["## Scaling (uniform conversions of the dome, no refinement)\n", t, "",
-                   "Memory: peak resident memory above the stage's start (MB), sampled every "
-                   "5 ms.\n", "### cProfile, 10k run, command-line path (tottime)\n", "```",
-                   prof.strip(), "```", ""]
-    with open(os.path.join(RESULTS, "convert_vs_occt.md"), "w") as fh:
-        fh.write("\n".join(md) + "\n")
+            md = [f"# Convert: scaling\n\n{head}\n",
+                  "## Uniform conversions of the dome (no refinement), base + offset d = 1\n",
+                  t, "", "Memory: peak resident memory above the stage's start (MB), sampled "
+                  "every 5 ms.\n", "### cProfile, 10k run, command-line path (tottime)\n",
+                  "```", prof.strip(), "```", ""]
+            _write(os.path.join(RESULTS, "convert_scaling.md"), md)
+
+
+def _write(path, lines):
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
