@@ -159,22 +159,7 @@ def ln_offset_error(res, src, d, uv, q, starts: int = 6):
 
 
 def occt_face_error(shape, q):
-    best = np.full(len(q), np.inf)
-    from OCP.BRep import BRep_Tool
-    from OCP.BRepTools import BRepTools
-    from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
-    from OCP.gp import gp_Pnt
-
-    for f in S.shape_faces(shape):
-        srf = BRep_Tool.Surface_s(f)
-        a, b, c, e = BRepTools.UVBounds_s(f)
-        pr = GeomAPI_ProjectPointOnSurf()
-        pr.Init(srf, a, b, c, e, 1e-10)
-        for i, (x, y, z) in enumerate(q.tolist()):
-            pr.Perform(gp_Pnt(x, y, z))
-            if pr.NbPoints():
-                best[i] = min(best[i], pr.LowerDistance())
-    return float(best.max())
+    return float(S.distance_to_shape(shape, q).max())
 
 
 def step_roundtrip(bodies, tmp):

@@ -230,7 +230,7 @@ def test_shell1_freeform_faces_g1_group(shell1):
     assert res.max_deviation <= 0.01
     assert res.g1_edges >= 2 and res.crease_edges >= 1
     ex = measure_ln(res.surface)
-    assert ex.g1_angle < 1e-6 and ex.position_gap < 1e-9 and ex.interpolation_error < 1e-12
+    assert ex.g1_angle < 1e-8 and ex.position_gap < 1e-9 and ex.interpolation_error < 1e-12
     by_face = {r.index: r for r in res.faces}
     for k in (21, 67):
         src = next(f for f in res.source.faces if f.index == k)

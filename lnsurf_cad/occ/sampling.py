@@ -474,17 +474,23 @@ def offset_face_error(face: OccFace, shape, distance: float, n: int = 9) -> floa
         return float("nan")
     p, _, _ = face.eval(uv)
     q = p + distance * face.normals(uv)
-    best = np.full(len(q), np.inf)
+    return float(distance_to_shape(shape, q).max())
+
+
+def distance_to_shape(shape, points: np.ndarray, tol: float = 1e-10) -> np.ndarray:
+    """Distance of each point to the nearest face surface of ``shape`` (each face's
+    surface within its uv bounds, by ``GeomAPI_ProjectPointOnSurf``); inf where no
+    projection exists."""
+    best = np.full(len(points), np.inf)
     for f in shape_faces(shape):
-        s = BRep_Tool.Surface_s(f)
         a, b, c, d = BRepTools.UVBounds_s(f)
         proj = GeomAPI_ProjectPointOnSurf()
-        proj.Init(s, a, b, c, d, 1e-9)
-        for i, (x, y, z) in enumerate(q.tolist()):
+        proj.Init(BRep_Tool.Surface_s(f), a, b, c, d, tol)
+        for i, (x, y, z) in enumerate(np.asarray(points, float).tolist()):
             proj.Perform(gp_Pnt(x, y, z))
             if proj.NbPoints():
                 best[i] = min(best[i], proj.LowerDistance())
-    return float(best.max())
+    return best
 
 
 def make_compound(shapes) -> TopoDS_Compound:
