@@ -396,3 +396,13 @@ def test_kept_sphere_with_a_pole_gets_its_exact_offset():
         shape, how = S.offset_kept_face(f, d)
         assert shape is not None and how == "analytic sphere (exact)"
         assert S.is_valid(shape) and S.offset_face_error(f, shape, d) < 1e-9
+
+
+def test_cli_whole_terrain_is_refused_with_its_curvature(cli, tmp_path, capsys):
+    """The whole terrain face (312 × 323 poles) has mixed curvature: refused in one line
+    that says so, nothing written."""
+    out = tmp_path / "t.step"
+    rc = cli(["convert", _data("terrain.brep"), "-o", str(out), "--tol", "5"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "mixed curvature" in err
+    assert not out.exists()

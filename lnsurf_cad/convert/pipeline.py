@@ -358,7 +358,8 @@ def convert(
     if surface is None:
         for k in active:
             r = reports[candidates[k]]
-            r.status, r.reason = "kept", dropped.get(k, "no LN surface could be built")
+            why = dropped.get(k, "no LN surface could be built")
+            r.status, r.reason = "kept", f"{why}{_curvature_hint(r)}"
         result.seconds = time.perf_counter() - t_all
         result.timings = timings
         return result
@@ -395,7 +396,7 @@ def convert(
             r.status, r.reason = "kept", why
             r.elements, r.max_deviation = attempts[k]
         else:
-            r.status, r.reason = "kept", f"cannot build LN elements: {why}"
+            r.status, r.reason = "kept", f"cannot build LN elements: {why}{_curvature_hint(r)}"
 
     if final_faces and set(final_faces) != set(keep_faces):
         # rebuild without the faces that fall back (their shared vertices now take the
@@ -494,6 +495,15 @@ def _boundary_items(cm, surface, tf, uv):
             curve = min(cs, key=lambda c: float(np.sum((c.uv(np.array([ta]))[0] - c0) ** 2)))
         items.append((el, e, k, curve, ta, tb))
     return items
+
+
+def _curvature_hint(r) -> str:
+    """Why a face whose elements cannot be built is probably out of reach: its curvature."""
+    c = r.curvature
+    if c is None or c.kind not in ("mixed", "partly parabolic"):
+        return ""
+    return (f"; the face has {c.kind} curvature ({c.describe()}): LN elements cannot cross "
+            "its parabolic curves")
 
 
 def _flattest_face(V, F, N, tf) -> int:
