@@ -64,6 +64,10 @@ def test_ellipsoid_within_tolerance_checked_against_the_implicit_surface(ellipso
     ang = np.arccos(np.clip((n * g).sum(1) / np.linalg.norm(g, axis=1), -1, 1))
     assert np.degrees(ang.max()) < 1.0
     assert (res.surface.status < 3).all()
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):  # results are frozen values
+        rep.status = "kept"
     # the exact offset exists and is exact against the LN base
     from lnsurf_cad.ln.offset import forward_error
 

@@ -34,7 +34,7 @@ from ..errors import ConstructionError, InputError
 from .curvature import PARABOLIC_EPS, classify
 from .measure import measure
 from .meshing import ConversionMesh
-from .result import ConversionResult, FaceReport
+from .result import ConversionResult, ConversionResultDraft, FaceReportDraft
 
 #: Surface kinds that OCCT offsets exactly (into a surface of the same kind).
 ANALYTIC = ("plane", "cylinder", "cone", "sphere", "torus")
@@ -184,7 +184,7 @@ def convert(
     candidates = []
     for f in faces:
         info = classify(f, eps=parabolic_eps)
-        rep = FaceReport(index=f.index, name=f.name, kind=f.kind, curvature=info)
+        rep = FaceReportDraft(index=f.index, name=f.name, kind=f.kind, curvature=info)
         if info.kind == "parabolic":
             rep.status, rep.reason = "kept", (
                 f"parabolic everywhere ({info.describe()}; planar, cylindrical, ruled or "
@@ -201,11 +201,11 @@ def convert(
         reports.append(rep)
     timings["classify"] = time.perf_counter() - t0
     report("classify", 0.05)
-    result = ConversionResult(tol=tol, faces=reports, source=source)
+    result = ConversionResultDraft(tol=tol, faces=reports, source=source, history=[])
     if not candidates:
         result.seconds = time.perf_counter() - t_all
         result.timings = timings
-        return result
+        return result.freeze()
 
     # ------------------------------------------------------------------ mesh
     t0 = time.perf_counter()
@@ -362,7 +362,7 @@ def convert(
             r.status, r.reason = "kept", f"{why}{_curvature_hint(r)}"
         result.seconds = time.perf_counter() - t_all
         result.timings = timings
-        return result
+        return result.freeze()
     _threshold = _offset_det_threshold()
     det = _element_det(surface)
     keep_faces = [k for k in active if k not in dropped]
@@ -436,7 +436,7 @@ def convert(
     result.timings = timings
     result.seconds = time.perf_counter() - t_all
     report("done", 1.0)
-    return result
+    return result.freeze()
 
 
 def _measure_changed(surface, faces, tf, uv, ids, level, cache, items=()):

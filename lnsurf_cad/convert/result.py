@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields, make_dataclass
 
 import numpy as np
 
 from .curvature import CurvatureInfo
 
 
-@dataclass
+@dataclass(frozen=True)
 class FaceReport:
     """What happened to one input face.
 
@@ -66,7 +66,7 @@ class FaceReport:
         return f"{head} kept: {self.reason}{extra}"
 
 
-@dataclass
+@dataclass(frozen=True)
 class ConversionResult:
     """The LN surface of the converted faces, and the figures measured.
 
@@ -88,7 +88,7 @@ class ConversionResult:
     """
 
     tol: float
-    faces: list[FaceReport]
+    faces: tuple[FaceReport, ...]
     source: object = None
     surface: object = None
     mesh: object = None
@@ -101,9 +101,9 @@ class ConversionResult:
     max_g1_input_angle: float = 0.0
     seconds: float = 0.0
     timings: dict = field(default_factory=dict)
-    notes: list = field(default_factory=list)
+    notes: tuple = ()
     #: per round: (elements, max deviation, folded, repaired or folded elements, repair on)
-    history: list = field(default_factory=list)
+    history: tuple = ()
     #: (LNSurface, element face, element uv) of the last attempt, before faces fell back
     attempt: tuple = (None, None, None)
 
@@ -179,3 +179,33 @@ class ConversionResult:
                 f"angle {np.degrees(self.max_normal_angle):.3f} deg, {self.rounds} rounds, "
                 f"{self.g1_edges} G1 edge(s) merged, {self.crease_edges} crease(s)")
         return "\n".join(lines)
+
+
+def _mutable_twin(cls):
+    """A mutable dataclass with the fields of the frozen ``cls``, for building one step by
+    step (the pipeline fills reports as it learns things); ``.freeze()`` makes the frozen
+    value, with lists turned into tuples."""
+    spec = []
+    for f in fields(cls):
+        if f.default is not MISSING:
+            spec.append((f.name, f.type, field(default=f.default)))
+        elif f.default_factory is not MISSING:
+            spec.append((f.name, f.type, field(default_factory=f.default_factory)))
+        else:
+            spec.append((f.name, f.type))
+
+    def freeze(self):
+        vals = {}
+        for f in fields(cls):
+            v = getattr(self, f.name)
+            if isinstance(v, list):
+                v = tuple(x.freeze() if hasattr(x, "freeze") else x for x in v)
+            vals[f.name] = v
+        return cls(**vals)
+
+    return make_dataclass(f"{cls.__name__}Draft", spec, namespace={"freeze": freeze})
+
+
+#: Mutable twins used while converting (frozen with ``.freeze()`` when done).
+FaceReportDraft = _mutable_twin(FaceReport)
+ConversionResultDraft = _mutable_twin(ConversionResult)
