@@ -110,17 +110,12 @@ def run(args) -> int:
     """Handler of ``lnsurf-cad convert``; returns the exit status."""
     from pathlib import Path
 
-    from ..occ import build_shell, write_step
     from ..occ.sampling import (
         OccShape,
         face_window,
-        make_compound,
-        offset_face_error,
-        offset_kept_face,
         read_shape,
         shape_faces,
     )
-    from .pipeline import convert
 
     if not (args.tol > 0 and np.isfinite(args.tol)):
         raise InputError(f"--tol must be a positive number, got {args.tol}")
@@ -147,9 +142,23 @@ def run(args) -> int:
         src = OccShape(shape, faces, label)
     times["read"] = time.perf_counter() - t
 
+    from ..cli import _Progress
+
+    prog = _Progress(not args.quiet)
+    try:
+        return _run(args, src, label, out, times, prog)
+    finally:
+        prog.close()
+
+
+def _run(args, src, label, out, times, prog) -> int:
+    from ..occ import build_shell, write_step
+    from ..occ.sampling import make_compound, offset_face_error, offset_kept_face
+    from .pipeline import convert
+
     t = time.perf_counter()
     res = convert(
-        src, args.tol,
+        src, args.tol, progress=lambda stage, f: prog(stage, 0.8 * f),
         angle_tol=None if args.angle_tol is None else np.radians(args.angle_tol),
         g1_angle=np.radians(args.g1_angle),
         max_elements=args.max_elements, max_face_elements=args.max_face_elements,
@@ -189,6 +198,7 @@ def run(args) -> int:
         fam = res.offset_family()
         times["offset family"] = time.perf_counter() - t
         for d in args.offset:
+            prog(f"offset {d:g}", 0.85)
             t = time.perf_counter()
             off = fam.at(d)
             desc = off.to_shell_description(f"offset {d:g}")
@@ -204,6 +214,7 @@ def run(args) -> int:
                 bodies.append((f"offset {d:g}", make_compound(parts) if kept else parts[0]))
             offsets.append((d, forward_error(off)[1], len(off.self_intersections()), fallbacks))
             times[f"offset {d:g}"] = time.perf_counter() - t
+    prog("STEP", 0.9)
     t = time.perf_counter()
     if writer == "native":
         from ..step_writer import write_step_native
