@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
@@ -32,6 +32,7 @@ import numpy as np
 from .atomic import atomic_output
 from .errors import InputError
 from .faces import FaceBlock, ShellDescription
+from .step_fragment import StepFaces
 
 __all__ = ["write_step_native"]
 
@@ -322,7 +323,8 @@ def _refs(a: np.ndarray) -> np.ndarray:
     return _int_field(a)
 
 
-def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, int]) -> None:
+def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, int],
+                extra: StepFaces | None = None) -> None:
     name = _step_str(desc.name)
     V = len(desc.vertices)
     E = len(desc.edge_vertices)
@@ -375,6 +377,9 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         blocks_ids.append(b)
     face_ids = np.concatenate([b["face"] + np.arange(blk.n_faces)
                                for b, blk in zip(blocks_ids, desc.blocks, strict=True)])
+    if extra is not None:  # faces from another writer: a second shell of this body
+        x_shell = ids.take(1)
+        x_first = ids.take(len(extra.entities))
 
     # --- product structure and context --------------------------------------------------
     size = desc.bbox_diagonal() if V else 1.0
@@ -392,7 +397,8 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         f"#{p + 7}=CARTESIAN_POINT('',(0.,0.,0.));",
         f"#{p + 8}=DIRECTION('',(0.,0.,1.));",
         f"#{p + 9}=DIRECTION('',(1.,0.,0.));",
-        f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',(#{p + 11}));",
+        f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',(#{p + 11}"
+        + ("" if extra is None else f",#{x_shell}") + "));",
     ]
     f.write(("\n".join(head) + f"\n#{p + 11}={shell}('',(").encode("ascii"))
     nf = len(face_ids)
@@ -489,6 +495,10 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
     for blk, (le, fw, cnt, uv), b in zip(desc.blocks, loops, blocks_ids, strict=True):
         _write_block(f, blk, le, fw, cnt, b, ec)
         _write_pcurves(f, le, cnt, uv, b, p + 15)
+    if extra is not None:
+        text, faces = extra.render(x_first)
+        refs = ",".join(f"#{i}" for i in faces)
+        f.write(f"#{x_shell}=OPEN_SHELL('',({refs}));\n{text}".encode("ascii"))
 
 
 def _write_pcurves(f: _Out, le: np.ndarray, cnt: np.ndarray, uv: np.ndarray,
@@ -620,6 +630,7 @@ def write_step_native(
     schema: str = "AP214",
     author: str = "lnsurf-cad",
     threads: int | None = None,
+    extra_faces: Mapping[str, StepFaces] | None = None,
 ) -> None:
     """Write shell descriptions as named bodies into one STEP file (millimetres), atomically.
 
@@ -632,6 +643,9 @@ def write_step_native(
         schema: ``"AP214"`` (AUTOMOTIVE_DESIGN) or ``"AP242"``.
         author: the author in the header's FILE_NAME.
         threads: threads rendering the text (default: up to 2, the CPU count).
+        extra_faces: per body name, faces written by another STEP writer
+            (:class:`~lnsurf_cad.step_fragment.StepFaces`, millimetres and radians), added
+            to that body as a second, open shell.
 
     Raises:
         InputError: bad descriptions, schema, or output folder.
@@ -676,8 +690,12 @@ def write_step_native(
         try:
             f.write(header.encode("ascii"))
             ids = _Ids(8)
+            extra_faces = dict(extra_faces or {})
+            unknown = set(extra_faces) - {d.name for d in descriptions}
+            if unknown:
+                raise InputError(f"extra faces for unknown bodies: {sorted(unknown)}")
             for desc in descriptions:
-                _write_body(f, desc, ids, ctx_ids)
+                _write_body(f, desc, ids, ctx_ids, extra_faces.get(desc.name))
             f.write(b"ENDSEC;\nEND-ISO-10303-21;\n")
         finally:
             f.shutdown()

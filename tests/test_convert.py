@@ -381,25 +381,51 @@ def test_cli_step_input_native_writer_roundtrip(cli, tmp_path, capsys):
     assert d.max() <= 0.01 * 1.01
 
 
-def test_cli_native_writer_refuses_kept_faces(cli, tmp_path, capsys):
-    out = tmp_path / "o.step"
-    rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.05",
-              "--faces", "0,21", "--step-writer", "native"])
-    err = capsys.readouterr().err
-    assert rc == 2 and err.count("\n") == 1 and "native" in err and "kept" in err
-    assert not out.exists()
+@pytest.mark.parametrize("writer", ["native", "occt"])
+def test_cli_kept_faces_are_written_with_the_ln_bodies(cli, tmp_path, capsys, writer):
+    """Ball.brep: two B-spline faces converted, a cylinder, a torus, a plane and a cylinder
+    kept.  Both writers put the kept faces (and their exact offsets) into the bodies; the
+    native one writes the LN data itself and takes the kept faces from OCCT's writer."""
+    from lnsurf_cad.occ import read_step
+    from lnsurf_cad.occ.sampling import _face_area, is_valid
 
-
-def test_kept_sphere_with_a_pole_gets_its_exact_offset():
-    """Ball.brep face 9 (a sphere face through a pole): OCCT's join offset fails on it, the
-    fallback (OCCT's simple offset) gives the exact offset sphere."""
+    out = tmp_path / "ball.step"
+    rc = cli(["convert", _data("Ball.brep"), "-o", str(out), "--tol", "0.01",
+              "--faces", "0,1,2,13,14,15", "--offset", "0.5", "--step-writer", writer])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    face_lines = [ln for ln in text.splitlines() if ln.startswith("  face ")]
+    assert f"step ({writer})" in text and sum(" kept: " in ln for ln in face_lines) == 4
+    n_ln = 3 * sum(int(r.split()[0]) for r in text.split("converted: ")[1:])
+    bodies = dict(read_step(out))
+    assert set(bodies) == {"base", "offset 0.5"}
+    assert all(is_valid(s) for s in bodies.values())
+    base = S.shape_faces(bodies["base"])
+    assert len(base) == n_ln + 4
+    assert len(S.shape_faces(bodies["offset 0.5"])) == 2 * n_ln + 4
+    # the kept faces come back as they were (areas, to OCCT's integration accuracy)
     src = S.OccShape(S.read_shape(_data("Ball.brep")))
-    f = src.faces[9]
-    assert f.kind == "sphere"
-    for d in (0.5, -0.5):
-        shape, how = S.offset_kept_face(f, d)
-        assert shape is not None and how == "analytic sphere (exact)"
-        assert S.is_valid(shape) and S.offset_face_error(f, shape, d) < 1e-9
+    areas = np.array([_face_area(f) for f in base])
+    for k in (0, 1, 2, 13):
+        a = _face_area(src.faces[k].face)
+        assert np.abs(areas - a).min() <= 1e-6 * a
+
+
+def test_step_fragment_renumbering():
+    from lnsurf_cad.step_fragment import StepFaces
+
+    text = ("ISO-10303-21;\nHEADER;\nENDSEC;\nDATA;\n#5=PRODUCT('a;#9','',(#1));\n"
+            "#10=OPEN_SHELL('',(#12));\n#12=ADVANCED_FACE('it''s',(#14),#15,.T.);\n"
+            "#14=FACE_BOUND('',#15,\n.T.);\n#15=PLANE('#99',#16);\n#16=AXIS2_PLACEMENT_3D('',#17,$,$);\n"
+            "#17=CARTESIAN_POINT('',(0.,0.,0.));\nENDSEC;\nEND-ISO-10303-21;\n")
+    sf = StepFaces.from_step_text(text)
+    assert [i for i, _ in sf.entities] == [12, 14, 15, 16, 17] and sf.faces == (12,)
+    body, faces = sf.render(100)
+    assert faces == [100]
+    assert body.splitlines()[0] == "#100=ADVANCED_FACE('it''s',(#101),#102,.T.);"
+    assert "#102=PLANE('#99',#103);" in body  # references inside strings stay
+    with pytest.raises(InputError):
+        StepFaces.from_step_text("DATA;\n#1=PLANE('',#2);\nENDSEC;")
 
 
 def test_cli_whole_terrain_is_refused_with_its_curvature(cli, tmp_path, capsys):

@@ -59,10 +59,11 @@ def register(subparsers) -> None:
                    help="fail (exit 2) unless every selected face is converted")
     p.add_argument("--schema", default="AP214", choices=["AP214", "AP242"],
                    help="STEP application protocol (default AP214)")
-    p.add_argument("--step-writer", default="auto", choices=["auto", "native", "occt"],
-                   help="native: written straight from the exact data (17 digits, fast); "
-                   "occt: through OCCT shells and STEPControl_Writer; auto (default): native "
-                   "unless faces are kept as they are (the native writer takes LN data only)")
+    p.add_argument("--step-writer", default="native", choices=["native", "occt"],
+                   help="native (default): the LN bodies written straight "
+                   "from the exact data (17 digits, fast), kept faces through OCCT's writer "
+                   "as a second shell of their body; occt: everything through OCCT shells "
+                   "and its STEP writer")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     p.set_defaults(handler=run)
@@ -176,20 +177,8 @@ def _run(args, src, label, out, times, prog) -> int:
 
     kept = [(r, f) for r, f in zip(res.faces, src.faces, strict=True) if not r.converted]
     writer = args.step_writer
-    if writer == "auto":
-        writer = "occt" if kept else "native"
-    if writer == "native" and kept:
-        raise InputError(
-            f"--step-writer native: {len(kept)} face(s) are kept as they are (e.g. face "
-            f"{kept[0][0].index}), and the native writer takes LN data only; use auto or occt")
     descs = [res.to_shell_description("base")]
-    t = time.perf_counter()
-    bodies = []
-    if writer == "occt":
-        base = build_shell(descs[0])
-        bodies.append(("base", make_compound([base] + [f.face for _, f in kept]) if kept
-                       else base))
-        times["occt"] = time.perf_counter() - t
+    kept_shapes = {"base": [f.face for _, f in kept]}  # per body: the kept faces' shapes
     offsets = []
     if args.offset:
         from ..ln.offset import forward_error
@@ -201,26 +190,33 @@ def _run(args, src, label, out, times, prog) -> int:
             prog(f"offset {d:g}", 0.85)
             t = time.perf_counter()
             off = fam.at(d)
-            desc = off.to_shell_description(f"offset {d:g}")
-            descs.append(desc)
-            fallbacks = []
-            if writer == "occt":
-                parts = [build_shell(desc)]
-                for r, f in kept:
-                    s, how = offset_kept_face(f, d)
-                    err = offset_face_error(f, s, d) if s is not None else float("nan")
-                    fallbacks.append((r.index, how, err))
-                    parts.append(s)
-                bodies.append((f"offset {d:g}", make_compound(parts) if kept else parts[0]))
+            descs.append(off.to_shell_description(f"offset {d:g}"))
+            fallbacks, shapes = [], []
+            for r, f in kept:
+                s, how = offset_kept_face(f, d)
+                err = offset_face_error(f, s, d) if s is not None else float("nan")
+                fallbacks.append((r.index, how, err))
+                shapes.append(s)
+            kept_shapes[descs[-1].name] = shapes
             offsets.append((d, forward_error(off)[1], len(off.self_intersections()), fallbacks))
             times[f"offset {d:g}"] = time.perf_counter() - t
     prog("STEP", 0.9)
     t = time.perf_counter()
     if writer == "native":
+        # the LN bodies straight from the exact data; the kept faces through OCCT's writer,
+        # carried in as a second shell of their body
+        from ..occ.step import step_faces
         from ..step_writer import write_step_native
 
-        write_step_native(descs, out, schema=args.schema)
+        extra = {name: step_faces(shapes) for name, shapes in kept_shapes.items()
+                 if any(s is not None for s in shapes)}
+        write_step_native(descs, out, schema=args.schema, extra_faces=extra)
     else:
+        bodies = []
+        for desc in descs:
+            shell = build_shell(desc)
+            parts = [s for s in kept_shapes.get(desc.name, []) if s is not None]
+            bodies.append((desc.name, make_compound([shell] + parts) if parts else shell))
         write_step(bodies, out, schema=args.schema)
     times[f"step ({writer})"] = time.perf_counter() - t
     if not args.quiet:

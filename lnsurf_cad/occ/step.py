@@ -35,8 +35,9 @@ from OCP.XSControl import XSControl_WorkSession
 from lnsurf_cad import __version__
 from lnsurf_cad.errors import InputError, LNSurfError
 from lnsurf_cad.faces import ShellDescription
+from lnsurf_cad.step_fragment import StepFaces
 
-__all__ = ["StepWriteError", "read_step", "read_step_shape", "write_step"]
+__all__ = ["StepWriteError", "read_step", "read_step_shape", "step_faces", "write_step"]
 
 _SCHEMAS = {"AP203": "AP203", "AP214": "AP214IS", "AP242": "AP242DIS"}
 
@@ -293,3 +294,45 @@ def read_step_shape(path: str | os.PathLike) -> TopoDS_Shape:
     if shape.IsNull():
         raise InputError(f"STEP file {path}: no shape in it")
     return shape
+
+
+def step_faces(shapes) -> StepFaces:
+    """The faces of ``shapes`` (OCP shapes or wrappers; None skipped) as STEP entities
+    written by OCCT's writer (millimetres, pcurves), for
+    :func:`lnsurf_cad.step_writer.write_step_native` (``extra_faces``).
+
+    Raises:
+        StepWriteError: OCCT could not write them.
+    """
+    import tempfile
+
+    from OCP.BRep import BRep_Builder
+    from OCP.STEPControl import STEPControl_Writer
+    from OCP.TopoDS import TopoDS_Shell
+
+    from lnsurf_cad.occ.sampling import shape_faces
+
+    shell = TopoDS_Shell()
+    builder = BRep_Builder()
+    builder.MakeShell(shell)
+    n = 0
+    for s in shapes:
+        if s is None:
+            continue
+        for face in shape_faces(getattr(s, "wrapped", s)):
+            builder.Add(shell, face)
+            n += 1
+    if not n:
+        raise StepWriteError("no faces to write")
+    params = {"write.step.schema": _SCHEMAS["AP214"], "write.step.unit": "MM",
+              "xstep.cascade.unit": "MM", "write.surfacecurve.mode": "1"}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "faces.step")
+        with _quiet(), _static_params(params):
+            writer = STEPControl_Writer()
+            ok = (writer.Transfer(shell, STEPControl_AsIs) == IFSelect_ReturnStatus.IFSelect_RetDone
+                  and writer.Write(path) == IFSelect_ReturnStatus.IFSelect_RetDone)
+        if not ok:
+            raise StepWriteError("OCCT could not write the kept faces to STEP")
+        with open(path, encoding="latin-1") as fh:
+            return StepFaces.from_step_text(fh.read())
