@@ -284,3 +284,47 @@ def test_gui(tmp_path):
         window = shot.with_name(shot.stem + "_window.png")
         if window.exists():
             shutil.copy(window, REPO / "workbench" / "docs" / "screenshot_window.png")
+
+
+def test_freecad_reads_a_converted_part(tmp_path):
+    """FreeCAD's own STEP reader takes the file of ``lnsurf-cad convert`` with kept faces
+    (LN bodies written natively, the kept faces' entities from OCCT's writer): valid
+    shapes, the same faces and area as OCCT reads."""
+    from lnsurf_cad.cli import main
+    from lnsurf_cad.occ import read_step
+    from lnsurf_cad.occ.sampling import _face_area, shape_faces
+
+    step = tmp_path / "ball.step"
+    rc = main(["convert", str(REPO / "samples" / "occ" / "Ball.brep"), "-o", str(step),
+               "--tol", "0.05", "--faces", "1,2,14", "--offset", "0.5", "-q"])
+    assert rc == 0
+    occ = {n: (len(shape_faces(s)), sum(_face_area(f) for f in shape_faces(s)))
+           for n, s in read_step(step)}
+    home, work = _home(tmp_path), tmp_path / "work"
+    work.mkdir()
+    script = tmp_path / "probe.py"
+    script.write_text(
+        "import json, os, FreeCAD, Part\n"
+        f"s = Part.read({str(step)!r})\n"
+        "out = {'valid': s.isValid(), 'faces': len(s.Faces), 'area': s.Area,\n"
+        "       'shells': len(s.Shells)}\n"
+        "json.dump(out, open(os.environ['LNSURF_RESULT'], 'w'))\n"
+        "os._exit(0)\n"
+    )
+    report, log = _run([FREECADCMD, str(script)], _env(home, work, tmp_path / "r.json"), 120,
+                       "freecad_convert_read.log")
+    assert report["valid"]
+    assert report["faces"] == sum(n for n, _ in occ.values())
+    assert abs(report["area"] - sum(a for _, a in occ.values())) <= 1e-6 * report["area"]
+    # an LN shell and the kept faces' shell per body; readers split the latter where its
+    # faces do not touch (the plane's and the torus's offsets): as OCCT does
+    from OCP.TopAbs import TopAbs_SHELL
+    from OCP.TopExp import TopExp_Explorer
+
+    n_shells = 0
+    for _, shape in read_step(step):
+        ex = TopExp_Explorer(shape, TopAbs_SHELL)
+        while ex.More():
+            n_shells += 1
+            ex.Next()
+    assert report["shells"] == n_shells >= 4
