@@ -237,6 +237,7 @@ def convert(
     fold_rounds = 0
     repair_rounds = 0
     fold_history: dict[int, int] = {}
+    fold_trend: dict[int, list[int]] = {}
     fold_share: dict[int, list] = {}
     attempts: dict[int, tuple] = {}
     problem_rounds = 0
@@ -298,9 +299,16 @@ def convert(
         for k in keep_faces:
             if counts[k] >= max_face_elements:
                 limit_hit.add(k)
-            # folds that survive the repairs for five rounds: refinement does not help
+            # folds that survive the repairs for five rounds, or whose number has not
+            # gone down for two rounds of repairs: refinement does not help
             fold_history[k] = fold_history.get(k, 0) + 1 if (repair and fcount[k]) else 0
-            if fold_history[k] >= 5:
+            if repair:
+                trend = fold_trend.setdefault(k, [])
+                trend.append(int(fcount[k]))
+                stuck = len(trend) >= 3 and trend[-1] > 0 and trend[-1] >= min(trend[-3:-1])
+            else:
+                stuck = False
+            if fold_history[k] >= 5 or stuck:
                 limit_hit.add(k)
             # a third of the elements folded for three rounds, not halving: near-parabolic
             # data that refinement does not fix (it multiplies the folds); the face drops

@@ -275,11 +275,11 @@ def _centre_lp_alphas(fixed, m) -> np.ndarray:
     once (:func:`lnsurf_cad.ln.centre_lp.lp_alphas`, same optimum).  Elements
     without a feasible direction keep α = 1/3 (returned as NaN rows).
     """
-    samples = []
-    for a in _ALPHA_SAMPLES:
-        c = np.einsum("i,tid->td", a, m)
-        samples.append(_corner_jacobians(fixed, np.concatenate([m, c[:, None]], axis=1)))
-    Js = np.stack(samples, axis=2)  # (F, 6, 3): corner values at the three samples
+    n = len(fixed)
+    n4 = [np.concatenate([m, np.einsum("i,tid->td", a, m)[:, None]], axis=1)
+          for a in _ALPHA_SAMPLES]  # one batch for the three samples
+    J3 = _corner_jacobians(np.concatenate([fixed] * 3), np.concatenate(n4))
+    Js = np.stack([J3[i * n : (i + 1) * n] for i in range(3)], axis=2)  # (F, 6, 3)
     Jmat = Js @ np.linalg.inv(_ALPHA_SAMPLES.T)  # corner values = Jmat @ α
     out = np.full((len(fixed), 3), np.nan)
     fin = np.isfinite(Jmat).all(axis=(1, 2))
@@ -291,8 +291,12 @@ def _solve_with_centre(st, cubics, tris):
     """Solve elements ``tris`` with their current α; re-solve the non-regular ones with the
     LP centre normal.  Returns arrays for ``tris`` and the α used (no side effects)."""
     fixed = _element_fixed(cubics, st.face_edges[tris], st.forward[tris])
-    alpha = st.alpha[tris].copy()
     m = (st.N * st.scale[:, None])[st.faces[tris]]
+    return _solve_fixed_with_centre(fixed, m, st.alpha[tris].copy())
+
+
+def _solve_fixed_with_centre(fixed, m, alpha):
+    """:func:`_solve_with_centre` for given boundary points, vertex normals and α."""
     n4 = np.concatenate([m, np.einsum("ti,tid->td", alpha, m)[:, None]], axis=1)
     p, pn, status, resid, jmin = _solve_and_certify(fixed, n4)
     bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
@@ -355,25 +359,41 @@ def _vertex_triangles(faces, n_vertices):
 def _try_vertex_lengths(st, v, V2T, cubics, patches, pn, status, resid, jmin) -> bool:
     """Rescale the normal at vertex v (changes the cubics of its edges, so every element
     around v is re-solved, with the centre repair, and re-certified); keep the first
-    factor that reduces the folded elements around v without folding a regular one."""
+    factor that reduces the folded elements around v without folding a regular one.
+
+    All factors are tried in one batched solve (the trials are independent); the first
+    acceptable one in the order of ``_LENGTH_FACTORS`` wins, as in a serial search."""
     tri_of, start = V2T
     tris = tri_of[start[v] : start[v + 1]]
     edge_ids = np.unique(st.face_edges[tris])
     was_bad = status[tris] >= FOLDED
     before_bad = int(was_bad.sum())
     old = st.scale[v]
-    for f in _LENGTH_FACTORS:
-        st.scale[v] = old * f
-        cub, _ = st.cubics(edge_ids)
-        trial = cubics.copy()
-        trial[edge_ids] = cub
-        p2, pn2, s2, r2, j2, a2 = _solve_with_centre(st, trial, tris)
+    cubs, fixed, ms = [], [], []
+    try:
+        for f in _LENGTH_FACTORS:
+            st.scale[v] = old * f
+            cub, _ = st.cubics(edge_ids)
+            trial = cubics.copy()
+            trial[edge_ids] = cub
+            cubs.append(cub)
+            fixed.append(_element_fixed(trial, st.face_edges[tris], st.forward[tris]))
+            ms.append((st.N * st.scale[:, None])[st.faces[tris]])
+    finally:
+        st.scale[v] = old
+    n = len(tris)
+    alpha0 = np.tile(st.alpha[tris], (len(_LENGTH_FACTORS), 1))
+    P, PN, S, R, J, A = _solve_fixed_with_centre(np.concatenate(fixed), np.concatenate(ms),
+                                                 alpha0)
+    for i, f in enumerate(_LENGTH_FACTORS):
+        sl = slice(i * n, (i + 1) * n)
+        s2 = S[sl]
         bad2 = s2 >= FOLDED
         if int(bad2.sum()) < before_bad and not (bad2 & ~was_bad).any():
-            cubics[edge_ids] = cub
-            patches[tris], pn[tris], resid[tris], jmin[tris] = p2, pn2, r2, j2
-            st.alpha[tris] = a2
+            st.scale[v] = old * f
+            cubics[edge_ids] = cubs[i]
+            patches[tris], pn[tris], resid[tris], jmin[tris] = P[sl], PN[sl], R[sl], J[sl]
+            st.alpha[tris] = A[sl]
             status[tris] = np.where(bad2, s2, np.where(was_bad, REPAIRED_LENGTHS, s2))
             return not bad2.any()
-    st.scale[v] = old
     return False

@@ -83,7 +83,7 @@ def lp_alphas(Jmat: np.ndarray) -> np.ndarray:
     ], axis=1)
     h1 = np.concatenate([c, np.broadcast_to(hb, (B, 6)), np.ones((B, 1))], axis=1)
     z, ok = _vertices(G1, h1, 3)
-    feas = ok & (np.einsum("bkj,bcj->bck", G1, z) <= h1[:, None, :] + _FEAS).all(axis=2)
+    feas = ok & (np.matmul(G1, z.transpose(0, 2, 1)) <= h1[:, :, None] + _FEAS).all(axis=1)
     t = np.where(feas, z[..., 2], -np.inf)
     best = np.argmax(t, axis=1)
     tmax = t[np.arange(B), best]
@@ -102,7 +102,7 @@ def lp_alphas(Jmat: np.ndarray) -> np.ndarray:
     L = np.concatenate([G2, np.broadcast_to(kinks_G, (B, 3, 2))], axis=1)
     Lh = np.concatenate([h2, np.broadcast_to(kinks_h, (B, 3))], axis=1)
     x, ok2 = _vertices(L, Lh, 2)
-    feas2 = ok2 & (np.einsum("bkj,bcj->bck", G2, x) <= h2[:, None, :] + _FEAS).all(axis=2)
+    feas2 = ok2 & (np.matmul(G2, x.transpose(0, 2, 1)) <= h2[:, :, None] + _FEAS).all(axis=1)
     alpha = np.concatenate([x, 1 - x.sum(axis=2, keepdims=True)], axis=2)
     cost = np.where(feas2, np.abs(alpha - 1 / 3).sum(axis=2), np.inf)
     j = np.argmin(cost, axis=1)
