@@ -436,3 +436,39 @@ def test_cli_whole_terrain_is_refused_with_its_curvature(cli, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "mixed curvature" in err
     assert not out.exists()
+
+
+def test_angle_tolerance_holds_on_the_border_too(shell1):
+    """--angle-tol bounds the normal angle inside the elements and along the LN border
+    curves; checked at the border-edge midpoints against OCCT's face normal at the
+    projected point."""
+    from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+    from OCP.gp import gp_Pnt
+
+    from lnsurf_cad.convert.measure import ln_points
+    from lnsurf_cad.mesh import edge_face_table
+
+    atol = np.radians(0.05)
+    res = convert(S.OccShape(shell1, [20], "shell1"), 5e-3, angle_tol=atol)
+    rep = res.faces[0]
+    assert rep.converted and rep.max_normal_angle <= atol
+    s = res.surface
+    ef = edge_face_table(s.face_edges, len(s.edges))
+    border = np.nonzero((ef >= 0).sum(axis=1) == 1)[0]
+    el = ef[border].max(axis=1)
+    beta = np.zeros((len(border), 3))
+    for k, (e, t) in enumerate(zip(border, el, strict=True)):
+        for v in s.edges[e]:
+            beta[k, list(s.faces[t]).index(v)] = 0.5
+    x, n = ln_points(s, el, beta)
+    src = res.source.faces[0]
+    u0, u1, v0, v1 = src.uv_bounds
+    proj = GeomAPI_ProjectPointOnSurf()
+    proj.Init(src.surface, u0, u1, v0, v1, 1e-10)
+    uv = []
+    for p in x.tolist():
+        proj.Perform(gp_Pnt(*p))
+        uv.append(proj.LowerDistanceParameters())
+    nf = src.normals(np.array(uv))
+    ang = np.arccos(np.clip(np.einsum("ij,ij->i", n, nf), -1, 1))
+    assert len(border) > 10 and ang.max() <= atol * 1.05

@@ -291,20 +291,25 @@ class Deviation:
         return d if self.boundary is None else np.maximum(d, self.boundary)
 
 
-def boundary_deviation(surface, faces, items, samples=(0.125, 0.25, 0.5, 0.75, 0.875)):
+def boundary_deviation(surface, faces, items, samples=(0.125, 0.25, 0.5, 0.75, 0.875),
+                       with_angle: bool = False):
     """Distance of LN border curves from the face border curves (per element, max).
 
     Args:
         items: list of (element, LN edge index, face number, BoundaryCurve, t at the LN
             edge's first vertex, t at its second vertex).
+        with_angle: also the angle between the LN normal field on the border curve and
+            the face normal at the foot point on the face border.
     Returns:
-        (T,) maxima (0 for elements without border edges).
+        (T,) maxima (0 for elements without border edges); with ``with_angle``, a pair
+        (distances, angles in radians).
     """
     from ..bernstein import bernstein_1d
 
     out = np.zeros(surface.n_elements)
+    ang = np.zeros(surface.n_elements)
     if not items:
-        return out
+        return (out, ang) if with_angle else out
     s = np.asarray(samples, float)
     B = bernstein_1d(3, s)  # (S, 4)
     groups: dict = {}
@@ -332,10 +337,25 @@ def boundary_deviation(surface, faces, items, samples=(0.125, 0.25, 0.5, 0.75, 0
             t = np.clip(t + step, lo, hi)
             if np.all(np.abs(step) <= 1e-12 * (hi - lo)):
                 break
-        p, _, _ = face.eval(curve.uv(t))
+        uvt = curve.uv(t)
+        p, _, _ = face.eval(uvt)
         d = np.linalg.norm(x - p, axis=1).reshape(len(its), len(s)).max(axis=1)
         np.maximum.at(out, el, d)
-    return out
+        if with_angle:
+            # the LN point at edge parameter s is β = (1 - s) at the edge's first vertex,
+            # s at its second, in the element's corners
+            F = surface.faces[el]  # (n, 3)
+            va, vb = surface.edges[e, 0], surface.edges[e, 1]
+            ia = np.argmax(F == va[:, None], axis=1)
+            ib = np.argmax(F == vb[:, None], axis=1)
+            beta = np.zeros((len(its), len(s), 3))
+            rows = np.arange(len(its))[:, None]
+            beta[rows, :, ia[:, None]] += 1 - s[None, :]
+            beta[rows, :, ib[:, None]] += s[None, :]
+            _, n_ln = ln_points(surface, np.repeat(el, len(s)), beta.reshape(-1, 3))
+            a = _angle(n_ln, face.normals(uvt)).reshape(len(its), len(s)).max(axis=1)
+            np.maximum.at(ang, el, a)
+    return (out, ang) if with_angle else out
 
 
 def measure(surface, faces, elem_face, elem_uv, level: int = 1, elements=None) -> Deviation:

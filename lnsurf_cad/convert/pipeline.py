@@ -473,9 +473,9 @@ def _measure_changed(surface, faces, tf, uv, ids, level, cache, items=()):
                  "face_to_ln": dev.face_to_ln.copy(), "normal_angle": dev.normal_angle.copy()}
     from .measure import boundary_deviation
 
-    bd = boundary_deviation(surface, faces, list(items))
-    return Deviation(dev.ln_to_face, dev.face_to_ln, dev.normal_angle, dev.samples_per_element,
-                     bd), new_cache
+    bd, b_ang = boundary_deviation(surface, faces, list(items), with_angle=True)
+    return Deviation(dev.ln_to_face, dev.face_to_ln, np.maximum(dev.normal_angle, b_ang),
+                     dev.samples_per_element, bd), new_cache
 
 
 def _boundary_items(cm, surface, tf, uv):
