@@ -472,3 +472,42 @@ def test_angle_tolerance_holds_on_the_border_too(shell1):
     nf = src.normals(np.array(uv))
     ang = np.arccos(np.clip(np.einsum("ij,ij->i", n, nf), -1, 1))
     assert len(border) > 10 and ang.max() <= atol * 1.05
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_conversion_under_random_similarities(seed):
+    """The trimmed B-spline bump moved by a random rotation, translation and scale
+    (0.01-100): the conversion is the same up to the similarity — the same elements, the
+    deviation scaled with the tolerance, checked by OCCT's projection — and its offset is
+    exact against the LN base."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
+    from OCP.gp import gp_Ax1, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec
+    from OCP.TopoDS import TopoDS
+
+    from lnsurf_cad.ln.offset import forward_error
+
+    rng = np.random.default_rng(seed)
+    scale = float(10 ** rng.uniform(-2, 2))
+    rot, mov, sc = gp_Trsf(), gp_Trsf(), gp_Trsf()
+    axis = rng.normal(size=3)
+    rot.SetRotation(gp_Ax1(gp_Pnt(0, 0, 0), gp_Dir(*axis)), float(rng.uniform(0, 2 * np.pi)))
+    mov.SetTranslation(gp_Vec(*(rng.normal(size=3) * 50 * scale)))
+    sc.SetScale(gp_Pnt(0, 0, 0), scale)
+    t = mov.Multiplied(rot.Multiplied(sc))
+    base = S.bspline_bump_face(trim=True)
+    moved = TopoDS.Face_s(BRepBuilderAPI_Transform(base, t, True).Shape())
+    # one build at the starting resolution: the same mesh, the same deviation
+    a = convert_shape(base, 5e-3, refine=False).faces[0]
+    b = convert_shape(moved, 5e-3 * scale, refine=False).faces[0]
+    assert a.elements == b.elements
+    assert abs(b.max_deviation / scale - a.max_deviation) <= 1e-6 * a.max_deviation
+    # adaptive: within the scaled tolerance, with about the same number of elements
+    # (refinement marks elements against the tolerance, so round-off near it may differ)
+    ref = convert_shape(base, 5e-3)
+    res = convert_shape(moved, 5e-3 * scale)
+    r0, r1 = ref.faces[0], res.faces[0]
+    assert r0.converted and r1.converted
+    assert r1.max_deviation <= 5e-3 * scale
+    assert abs(r1.elements - r0.elements) <= 0.15 * r0.elements
+    _project_check(res.source.faces[0], res.surface, 5e-3 * scale)
+    assert forward_error(res.offset(0.3 * scale))[1] < 1e-9

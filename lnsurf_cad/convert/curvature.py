@@ -65,7 +65,7 @@ def classify(face, n: int = 15, eps: float = PARABOLIC_EPS) -> CurvatureInfo:
     if border:
         uv = np.concatenate([uv] + border)
     p, _, _ = face.eval(uv)
-    size = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0))) if len(p) > 1 else 0.0
+    size = point_set_size(p)
     K = np.asarray(face.curvature(uv), float)
     undefined = int((~np.isfinite(K)).sum())
     k = K[np.isfinite(K)] * size * size
@@ -84,3 +84,22 @@ def classify(face, n: int = 15, eps: float = PARABOLIC_EPS) -> CurvatureInfo:
     q = float(np.percentile(np.abs(k), 90))
     return CurvatureInfo(kind, float(k.min()), float(k.max()), float(flat.mean()), size,
                          len(uv), undefined, size / np.sqrt(q) if q > 0 else float("inf"))
+
+
+def point_set_size(p: np.ndarray) -> float:
+    """Diameter (largest distance between two of the points p): a size of the face that
+    does not change when it is rotated (an axis-aligned box's diagonal does, and so would
+    a principal-axes box of a symmetric face); the mesh spacing and the curvature classes
+    scale with it."""
+    from scipy.spatial import ConvexHull
+    from scipy.spatial.distance import pdist
+
+    p = np.asarray(p, float).reshape(-1, 3)
+    if len(p) < 2:
+        return 0.0
+    if len(p) > 400:  # the diameter is attained at hull vertices
+        try:
+            p = p[ConvexHull(p).vertices]
+        except Exception:  # noqa: BLE001 - flat or degenerate point sets: all points
+            pass
+    return float(pdist(p).max())

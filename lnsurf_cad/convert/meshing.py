@@ -108,7 +108,9 @@ class FaceMetric:
                           * inside.mean())
         self.metric_area = float(abs(np.linalg.det(self.A)) * (u1 - u0) * (v1 - v0)
                                  * inside.mean())
-        self.size = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0))) if len(p) > 1 else 0.0
+        from .curvature import point_set_size
+
+        self.size = point_set_size(p)
 
     def to_x(self, uv):
         return np.asarray(uv, float) @ self.A.T
