@@ -511,3 +511,12 @@ def test_conversion_under_random_similarities(seed):
     assert abs(r1.elements - r0.elements) <= 0.15 * r0.elements
     _project_check(res.source.faces[0], res.surface, 5e-3 * scale)
     assert forward_error(res.offset(0.3 * scale))[1] < 1e-9
+
+
+def test_cli_strict_refuses_kept_faces(cli, tmp_path, capsys):
+    out = tmp_path / "s.step"
+    rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.05",
+              "--faces", "0,21", "--strict"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--strict" in err and "face 0" in err
+    assert not out.exists()
