@@ -106,7 +106,6 @@ class _Progress:
 
 def _interpolate(args) -> int:
     from . import interpolate, read_mesh
-    from .checks import measure_ln, shell_edge_gap
 
     if args.method == "linnor" and args.offset:
         raise InputError(
@@ -133,16 +132,10 @@ def _interpolate(args) -> int:
         bodies = [surface.to_shell_description("base")]
         offsets = []
         if args.offset:
-            from .ln.offset import forward_error, offset_family
-
             prog("offsets", 0.6)
             t = time.perf_counter()
-            fam = offset_family(surface)
-            for d in args.offset:
-                off = fam.at(d)
-                desc = off.to_shell_description(f"offset {d:g}")
-                offsets.append((d, off, desc, forward_error(off)[0], off.self_intersections()))
-                bodies.append(desc)
+            offsets = offset_bodies(surface, args.offset)
+            bodies += [o[2] for o in offsets]
             times["offsets"] = time.perf_counter() - t
         prog("OCCT shells", 0.7)
         from .occ import build_shell, write_step
@@ -171,14 +164,7 @@ def _interpolate(args) -> int:
         times["step"] = time.perf_counter() - t
     finally:
         prog.close()
-    if args.method == "linnor":
-        from .linnor import description_edge_gap, measure_linnor
-
-        ex = measure_linnor(surface)
-        gaps = [description_edge_gap(b) for b in bodies]
-    else:
-        ex = measure_ln(surface)
-        gaps = [shell_edge_gap(b) for b in bodies]
+    ex, gaps = exactness(surface, bodies, args.method)
     if not args.quiet:
         _summary(args, mesh, surface, bodies, offsets, ex, gaps, times)
     context = dict(mesh=mesh, surface=surface, bodies=bodies, offsets=offsets, exactness=ex,
@@ -187,6 +173,31 @@ def _interpolate(args) -> int:
         if hasattr(hook, "after_interpolate"):
             hook.after_interpolate(args, context)
     return 0
+
+
+def offset_bodies(surface, distances) -> list[tuple]:
+    """The exact offsets at ``distances``: (d, LNOffset, shell description, forward error,
+    self-intersecting elements) each, from one offset family."""
+    from .ln.offset import forward_error, offset_family
+
+    fam = offset_family(surface)
+    out = []
+    for d in distances:
+        off = fam.at(d)
+        out.append((d, off, off.to_shell_description(f"offset {d:g}"), forward_error(off)[0],
+                    off.self_intersections()))
+    return out
+
+
+def exactness(surface, bodies, method: str):
+    """Measured exactness figures of the surface and the edge gap of each body."""
+    if method == "linnor":
+        from .linnor import description_edge_gap, measure_linnor
+
+        return measure_linnor(surface), [description_edge_gap(b) for b in bodies]
+    from .checks import measure_ln, shell_edge_gap
+
+    return measure_ln(surface), [shell_edge_gap(b) for b in bodies]
 
 
 def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times):

@@ -190,7 +190,7 @@ def _title(context, path: str) -> str:
 def _interpolate_in_memory(args) -> dict:
     """The CLI's interpolation without writing STEP (for ``preview``/``report`` of a mesh)."""
     from .. import interpolate, read_mesh
-    from ..checks import measure_ln, shell_edge_gap
+    from ..cli import exactness, offset_bodies
 
     times = {}
     t = time.perf_counter()
@@ -205,22 +205,11 @@ def _interpolate_in_memory(args) -> dict:
     bodies = [surface.to_shell_description("base")]
     offsets = []
     if args.offset:
-        from ..ln.offset import forward_error, offset_family
-
         t = time.perf_counter()
-        fam = offset_family(surface)
-        for d in args.offset:
-            off = fam.at(d)
-            desc = off.to_shell_description(f"offset {d:g}")
-            offsets.append((d, off, desc, forward_error(off)[0], off.self_intersections()))
-            bodies.append(desc)
+        offsets = offset_bodies(surface, args.offset)
+        bodies += [o[2] for o in offsets]
         times["offsets"] = time.perf_counter() - t
-    if args.method == "linnor":
-        from ..linnor import description_edge_gap, measure_linnor
-
-        ex, gaps = measure_linnor(surface), [description_edge_gap(b) for b in bodies]
-    else:
-        ex, gaps = measure_ln(surface), [shell_edge_gap(b) for b in bodies]
+    ex, gaps = exactness(surface, bodies, args.method)
     return dict(mesh=mesh, surface=surface, bodies=bodies, offsets=offsets, exactness=ex,
                 edge_gaps=gaps, times=times)
 
