@@ -31,6 +31,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import ConstructionError, InputError
+from ..ln.offset import PARABOLIC_DET, sub_patch_normal_dets
 from .curvature import PARABOLIC_EPS, classify
 from .measure import measure
 from .meshing import ConversionMesh
@@ -38,20 +39,6 @@ from .result import ConversionResult, ConversionResultDraft, FaceReportDraft
 
 #: Surface kinds that OCCT offsets exactly (into a surface of the same kind).
 ANALYTIC = ("plane", "cylinder", "cone", "sphere", "torus")
-#: |det| of a sub-patch's unit vertex normals below which no exact offset is built
-#: (the threshold of :func:`lnsurf_cad.ln.offset.offset_family`).
-OFFSET_DET = 1e-9
-
-
-def _offset_det_threshold() -> float:
-    try:
-        from ..ln.offset import PARABOLIC_DET
-
-        return float(PARABOLIC_DET)
-    except Exception:  # noqa: BLE001 - the constant may move; keep the documented value
-        return OFFSET_DET
-
-
 def _initial_spacing(face, metric, info, tol, divisions):
     """Start coarse: about ``divisions`` edges across the face, and at most about a third
     of a typical curvature radius (so normals turn by < 20° per element)."""
@@ -371,7 +358,7 @@ def convert(
         result.seconds = time.perf_counter() - t_all
         result.timings = timings
         return result.freeze()
-    _threshold = _offset_det_threshold()
+    _threshold = PARABOLIC_DET
     det = _element_det(surface)
     keep_faces = [k for k in active if k not in dropped]
     final_faces = []
@@ -525,9 +512,8 @@ def _flattest_face(V, F, N, tf) -> int:
 
 
 def _element_det(surface):
-    pn = surface.patch_normals  # (T, 3, 3, 3)
-    unit = pn / np.linalg.norm(pn, axis=-1, keepdims=True)
-    return np.abs(np.linalg.det(unit)).min(axis=1)
+    """Per element, the smallest |det| of its sub-patches' unit vertex normals."""
+    return sub_patch_normal_dets(surface).reshape(surface.n_elements, 3).min(axis=1)
 
 
 def _fill(r, dev, sel, surface, det):

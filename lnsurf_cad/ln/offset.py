@@ -176,6 +176,14 @@ class LNOffset:
         return np.nonzero(bad)[0]
 
 
+def sub_patch_normal_dets(surface) -> np.ndarray:
+    """|det| of the unit vertex normals of every sub-patch, (3T,): below PARABOLIC_DET
+    there is no Gramian ellipsoid, so no exact offset."""
+    pn = surface.patch_normals.reshape(-1, 3, 3)
+    unit = pn / np.linalg.norm(pn, axis=-1, keepdims=True)
+    return np.abs(np.linalg.det(unit))
+
+
 def offset_family(surface) -> OffsetFamily:
     """Build the exact offset family of an LN surface (all sub-patches, both pieces).
 
@@ -185,8 +193,7 @@ def offset_family(surface) -> OffsetFamily:
     """
     T = surface.n_elements
     pn = surface.patch_normals.reshape(-1, 3, 3)  # (3T, 3, 3): n1, n2, n3
-    unit = pn / np.linalg.norm(pn, axis=-1, keepdims=True)
-    det = np.abs(np.linalg.det(unit))
+    det = sub_patch_normal_dets(surface)
     bad = np.nonzero(det < PARABOLIC_DET)[0]
     if len(bad):
         els = np.unique(bad // 3)
