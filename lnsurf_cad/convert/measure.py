@@ -191,13 +191,6 @@ def element_neighbours(surface) -> np.ndarray:
     return np.where(other[..., 0] == me, other[..., 1], other[..., 0])
 
 
-def _vertex_fans(faces, n_vertices):
-    """CSR lists of the elements around each vertex: (elements, start)."""
-    order = np.argsort(faces.ravel(), kind="stable")
-    counts = np.bincount(faces.ravel(), minlength=n_vertices)
-    return order // 3, np.concatenate([[0], np.cumsum(counts)])
-
-
 def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3,
                   return_elements: bool = False):
     """Closest points to p (M, 3) on the LN macro elements ``elem`` (Gauss–Newton over the
@@ -234,7 +227,9 @@ def project_to_ln(surface, elem, beta0, p, neighbours=None, walks: int = 3,
         corner = np.nonzero(n_on == 2)[0]
         if len(corner):  # at a vertex: every other element around it
             if fans is None:
-                fans = _vertex_fans(F, int(F.max()) + 1)
+                from ..mesh import vertex_faces
+
+                fans = vertex_faces(F, int(F.max()) + 1)
             fan_el, fan_start = fans
             v = F[elem[corner], np.argmax(~on[corner], axis=1)]
             cnt = fan_start[v + 1] - fan_start[v]

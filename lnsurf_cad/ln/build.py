@@ -334,7 +334,9 @@ def _repair_centre(st, cubics, patches, pn, status, resid, jmin) -> int:
 def _repair_lengths(st, cubics, patches, pn, status, resid, jmin):
     """Rescale vertex normals around still-folded elements (step 3), greedily."""
     n_fixed = 0
-    V2T = _vertex_triangles(st.faces, len(st.V))
+    from ..mesh import vertex_faces
+
+    V2T = vertex_faces(st.faces, len(st.V))
     for _round in range(2):
         bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
         if len(bad) == 0:
@@ -347,13 +349,6 @@ def _repair_lengths(st, cubics, patches, pn, status, resid, jmin):
                     n_fixed += 1
                     break
     return cubics, n_fixed
-
-
-def _vertex_triangles(faces, n_vertices):
-    order = np.argsort(faces.ravel(), kind="stable")
-    counts = np.bincount(faces.ravel(), minlength=n_vertices)
-    start = np.concatenate([[0], np.cumsum(counts)])
-    return order // 3, start
 
 
 def _try_vertex_lengths(st, v, V2T, cubics, patches, pn, status, resid, jmin) -> bool:

@@ -51,7 +51,7 @@ from .tolerances import ZERO_NORMAL as ZERO_NORMAL
 from .topology import _bfs_forest as _bfs_forest
 from .topology import _bfs_forest_python as _bfs_forest_python
 from .topology import _interior_pairs as _interior_pairs
-from .topology import edge_face_table, mesh_edges
+from .topology import edge_face_table, mesh_edges, vertex_faces
 from .validate import validate_mesh
 
 __all__ = [
@@ -61,6 +61,7 @@ __all__ = [
     "estimate_normals",
     "mesh_edges",
     "edge_face_table",
+    "vertex_faces",
     "write_obj",
     "write_ply",
 ]

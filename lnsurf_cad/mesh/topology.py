@@ -43,6 +43,14 @@ def mesh_edges(faces):
     return edges, face_edges, forward, counts.astype(np.int64)
 
 
+def vertex_faces(faces, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """The faces around every vertex as CSR lists: faces ``tri[start[v]:start[v + 1]]``
+    contain vertex v (faces: (F, 3) triangles)."""
+    order = np.argsort(np.asarray(faces).ravel(), kind="stable")
+    counts = np.bincount(np.asarray(faces).ravel(), minlength=n_vertices)
+    return order // 3, np.concatenate([[0], np.cumsum(counts)])
+
+
 def edge_face_table(face_edges, n_edges: int | None = None) -> np.ndarray:
     """(E, 2) faces on each edge (-1 where missing); for manifold meshes (<= 2 faces per
     edge) this is the full adjacency; the first column holds the lower face index."""
