@@ -192,19 +192,10 @@ class OccFace(FaceSource):
     def eval(self, uv):
         t = time.perf_counter()
         uv = np.asarray(uv, float).reshape(-1, 2)
-        if self._fast is not None:  # B-spline/Bézier: numpy evaluation (checked vs OCCT)
-            out = self._fast.d1(uv)
-            self.seconds += time.perf_counter() - t
-            return out
-        p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
-        d1, pc, uc, vc = self.surface.D1, p.Coord, du.Coord, dv.Coord
-        rows = []
-        for u, v in uv.tolist():
-            d1(u, v, p, du, dv)
-            rows.append(pc() + uc() + vc())
-        out = np.array(rows, float).reshape(-1, 9)
+        # B-spline/Bézier: numpy evaluation (checked against OCCT); else OCCT per point
+        out = self._fast.d1(uv) if self._fast is not None else _occt_d1(self.surface, uv)
         self.seconds += time.perf_counter() - t
-        return out[:, :3], out[:, 3:6], out[:, 6:]
+        return out
 
     def normals(self, uv):
         uv = np.asarray(uv, float).reshape(-1, 2)
@@ -367,11 +358,13 @@ def project_points(face: OccFace, points: np.ndarray) -> np.ndarray:
 
 
 def _occt_d1(surface, uv):
+    """Points and first derivatives of an OCCT surface at uv (M, 2), one D1 call each."""
     p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
+    d1, pc, uc, vc = surface.D1, p.Coord, du.Coord, dv.Coord
     rows = []
-    for u, v in np.asarray(uv, float).tolist():
-        surface.D1(u, v, p, du, dv)
-        rows.append(p.Coord() + du.Coord() + dv.Coord())
+    for u, v in np.asarray(uv, float).reshape(-1, 2).tolist():
+        d1(u, v, p, du, dv)
+        rows.append(pc() + uc() + vc())
     out = np.array(rows, float).reshape(-1, 9)
     return out[:, :3], out[:, 3:6], out[:, 6:]
 
