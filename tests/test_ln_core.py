@@ -207,11 +207,49 @@ def test_repair_reports_counts_on_coarse_mesh():
     assert s1.ln_residual[ok].max() < 1e-10
 
 
+def _lp_alpha_linprog(Jmat: np.ndarray) -> np.ndarray | None:
+    """Reference for lnsurf_cad.ln.centre_lp with scipy's linprog, one element at a time
+    (the production code until the batched solver replaced it).
+
+    α (Σα = 1) with positive outer-corner Jacobians, as close to 1/3 as a margin allows.
+
+    Jmat (6, 3): corner values are Jmat @ α (linear in the centre normal).
+    Returns None when no direction of the centre normal makes them all positive.
+    """
+    from scipy.optimize import linprog
+
+    s = np.maximum(np.abs(Jmat).max(axis=1), 1e-300)
+    Jn = Jmat / s[:, None]
+    # 1) maximise the margin t: Jn α >= t, Σα = 1, α in a box around 1/3
+    c = np.array([0, 0, 0, -1.0])
+    A_ub = np.hstack([-Jn, np.ones((6, 1))])
+    bounds = [(-1.0, 2.0)] * 3 + [(None, 1.0)]
+    r = linprog(c, A_ub=A_ub, b_ub=np.zeros(6), A_eq=[[1, 1, 1, 0]], b_eq=[1], bounds=bounds)
+    if not r.success or r.x[3] <= 1e-9:
+        return None
+    margin = 0.5 * r.x[3]
+    # 2) closest to the mean: min Σ|α - 1/3| subject to Jn α >= margin
+    third = np.full(3, 1 / 3)
+    c2 = np.concatenate([np.zeros(3), np.ones(3)])
+    A2 = np.vstack(
+        [
+            np.hstack([-Jn, np.zeros((6, 3))]),
+            np.hstack([np.eye(3), -np.eye(3)]),
+            np.hstack([-np.eye(3), -np.eye(3)]),
+        ]
+    )
+    b2 = np.concatenate([-margin * np.ones(6), third, -third])
+    r2 = linprog(
+        c2, A_ub=A2, b_ub=b2, A_eq=[[1, 1, 1, 0, 0, 0]], b_eq=[1],
+        bounds=[(-1.0, 2.0)] * 3 + [(0, None)] * 3,
+    )
+    return r2.x[:3] if r2.success else r.x[:3]
+
+
 def test_batched_centre_lp_matches_linprog():
     """The vectorised vertex enumeration of the centre-normal LP reaches linprog's optimum
     (same L1 cost, feasible with a positive margin) and is infeasible exactly where
     linprog is."""
-    from lnsurf_cad.ln.build import _lp_alpha
     from lnsurf_cad.ln.centre_lp import lp_alphas
 
     rng = np.random.default_rng(11)
@@ -219,7 +257,7 @@ def test_batched_centre_lp_matches_linprog():
     got = lp_alphas(J)
     n_feasible = 0
     for i in range(len(J)):
-        ref = _lp_alpha(J[i])
+        ref = _lp_alpha_linprog(J[i])
         if ref is None:
             assert np.isnan(got[i]).all()
             continue

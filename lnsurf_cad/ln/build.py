@@ -82,42 +82,6 @@ def _corner_jacobians(fixed, normals4):
     return J[:, :, rg.corner_positions()[:2]].reshape(len(fixed), 6)
 
 
-def _lp_alpha(Jmat: np.ndarray) -> np.ndarray | None:
-    """α (Σα = 1) with positive outer-corner Jacobians, as close to 1/3 as a margin allows.
-
-    Jmat (6, 3): corner values are Jmat @ α (linear in the centre normal).
-    Returns None when no direction of the centre normal makes them all positive.
-    """
-    from scipy.optimize import linprog
-
-    s = np.maximum(np.abs(Jmat).max(axis=1), 1e-300)
-    Jn = Jmat / s[:, None]
-    # 1) maximise the margin t: Jn α >= t, Σα = 1, α in a box around 1/3
-    c = np.array([0, 0, 0, -1.0])
-    A_ub = np.hstack([-Jn, np.ones((6, 1))])
-    bounds = [(-1.0, 2.0)] * 3 + [(None, 1.0)]
-    r = linprog(c, A_ub=A_ub, b_ub=np.zeros(6), A_eq=[[1, 1, 1, 0]], b_eq=[1], bounds=bounds)
-    if not r.success or r.x[3] <= 1e-9:
-        return None
-    margin = 0.5 * r.x[3]
-    # 2) closest to the mean: min Σ|α - 1/3| subject to Jn α >= margin
-    third = np.full(3, 1 / 3)
-    c2 = np.concatenate([np.zeros(3), np.ones(3)])
-    A2 = np.vstack(
-        [
-            np.hstack([-Jn, np.zeros((6, 3))]),
-            np.hstack([np.eye(3), -np.eye(3)]),
-            np.hstack([-np.eye(3), -np.eye(3)]),
-        ]
-    )
-    b2 = np.concatenate([-margin * np.ones(6), third, -third])
-    r2 = linprog(
-        c2, A_ub=A2, b_ub=b2, A_eq=[[1, 1, 1, 0, 0, 0]], b_eq=[1],
-        bounds=[(-1.0, 2.0)] * 3 + [(0, None)] * 3,
-    )
-    return r2.x[:3] if r2.success else r.x[:3]
-
-
 class _State:
     """Mutable working arrays of the build (vectorised; repairs edit slices)."""
 
@@ -271,7 +235,7 @@ def _centre_lp_alphas(fixed, m) -> np.ndarray:
     """LP choice of the centre-normal weights α for elements (fixed points, normals m).
 
     J at the element's outer corners is linear in α (ln-regularity.md): it is measured
-    at three α samples, then the LP of :func:`_lp_alpha` is solved for all elements at
+    at three α samples, then the LP (:mod:`lnsurf_cad.ln.centre_lp`) is solved for all elements at
     once (:func:`lnsurf_cad.ln.centre_lp.lp_alphas`, same optimum).  Elements
     without a feasible direction keep α = 1/3 (returned as NaN rows).
     """
@@ -283,7 +247,7 @@ def _centre_lp_alphas(fixed, m) -> np.ndarray:
     Jmat = Js @ np.linalg.inv(_ALPHA_SAMPLES.T)  # corner values = Jmat @ α
     out = np.full((len(fixed), 3), np.nan)
     fin = np.isfinite(Jmat).all(axis=(1, 2))
-    out[fin] = lp_alphas(Jmat[fin])  # the LP of _lp_alpha, exact and batched
+    out[fin] = lp_alphas(Jmat[fin])  # exact and batched
     return out
 
 
