@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import FreeCAD
 import FreeCADGui
 
@@ -37,6 +39,20 @@ def _exportables():
         o for o in _selection()
         if (features.is_ln_surface(o) or features.is_ln_offset(o)) and export.exportable(o)
     ]
+
+
+@contextlib.contextmanager
+def _transaction(doc, title: str):
+    """One undoable step that creates features: library errors are reported (not raised),
+    the transaction is committed, and the document recomputed."""
+    doc.openTransaction(title)
+    try:
+        yield
+    except LNSurfError as exc:
+        _report(exc)
+    finally:
+        doc.commitTransaction()
+    doc.recompute()
 
 
 def _report(exc: Exception) -> None:
@@ -85,17 +101,11 @@ class InterpolateCommand(_Command):
             if not path:
                 return
             files = [path]
-        doc.openTransaction("LN surface")
-        try:
+        with _transaction(doc, "LN surface"):
             for m in meshes:
                 features.makeLNSurface(mesh=m, doc=doc, recompute=False)
             for p in files:
                 features.makeLNSurface(source_file=p, doc=doc, recompute=False)
-        except LNSurfError as exc:
-            _report(exc)
-        finally:
-            doc.commitTransaction()
-        doc.recompute()
 
 
 class OffsetCommand(_Command):
@@ -113,15 +123,9 @@ class OffsetCommand(_Command):
 
     def Activated(self):
         doc = FreeCAD.ActiveDocument
-        doc.openTransaction("LN offset")
-        try:
+        with _transaction(doc, "LN offset"):
             for s in _surfaces():
                 features.makeLNOffset(s, doc=doc, recompute=False)
-        except LNSurfError as exc:
-            _report(exc)
-        finally:
-            doc.commitTransaction()
-        doc.recompute()
 
 
 class ExportStepCommand(_Command):
