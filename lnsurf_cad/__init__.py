@@ -15,8 +15,10 @@ Typical use::
 
 from __future__ import annotations
 
+import numpy as np
+
 from .errors import ConstructionError, InputError, LNSurfError
-from .mesh import Mesh, read_mesh, validate_mesh
+from .mesh import Mesh, clean_mesh, read_mesh, validate_mesh
 
 __version__ = "0.1.0"
 
@@ -25,6 +27,7 @@ __all__ = [
     "InputError",
     "LNSurfError",
     "Mesh",
+    "clean_mesh",
     "interpolate",
     "read_mesh",
     "validate_mesh",
@@ -32,11 +35,13 @@ __all__ = [
 
 
 def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: bool = False,
-                progress=None, curvature_weights: bool = True, merge_grids: bool = True):
+                progress=None, curvature_weights: bool = True, merge_grids: bool = True,
+                fallback: bool = True):
     """Interpolate a mesh's vertices and normals by a G¹ spline surface.
 
     Args:
-        mesh: a :class:`Mesh` (validated with :func:`validate_mesh` if not already).
+        mesh: a :class:`Mesh` (cleaned with :func:`clean_mesh` if not already: LN; checked
+            with :func:`validate_mesh`: LINNOR).
         method: ``"ln"`` (Jüttler–Sampoli LN macro elements: quartic, exact rational
             offsets) or ``"linnor"`` (Peters' cubic/bicubic LINNOR: lowest degree, quads
             natively, no exact offsets).
@@ -45,6 +50,8 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
         progress: optional callable(stage, fraction).
         curvature_weights: (linnor) ω = shape(i, j) of Peters' Section 5.
         merge_grids: (linnor) merge regular quad grids into one B-spline face each.
+        fallback: (ln) G¹ fallback elements where LN elements cannot be regular (their
+            offsets are approximated); False keeps the paper's scheme only.
 
     Returns:
         :class:`lnsurf_cad.ln.surface.LNSurface` or
@@ -55,8 +62,12 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
     """
     if method not in ("ln", "linnor"):
         raise InputError(f"unknown method {method!r} (available: ln, linnor)")
-    mesh = validate_mesh(mesh)  # idempotent; meshes built from arrays get checked here
     if method == "linnor":
+        if mesh.corner_normals is not None and not np.allclose(
+                mesh.corner_normals, mesh.normals[mesh.faces]):
+            raise InputError("--method linnor takes one normal per vertex; this mesh has "
+                             "creases (vertices with several normals): use --method ln")
+        mesh = validate_mesh(mesh)  # idempotent; meshes built from arrays get checked here
         from .linnor import interpolate_linnor
 
         return interpolate_linnor(mesh, curvature_weights=curvature_weights,
@@ -64,4 +75,6 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
                                   progress=progress)
     from .ln.build import interpolate_ln
 
-    return interpolate_ln(mesh, repair=repair, allow_folds=allow_folds, progress=progress)
+    mesh = clean_mesh(mesh)  # idempotent; meshes built from arrays get cleaned here
+    return interpolate_ln(mesh, repair=repair, allow_folds=allow_folds, progress=progress,
+                          fallback=fallback)

@@ -99,6 +99,30 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
     return Exactness(float(interp), float(nang), float(g1), float(gap), float(ln), samples_per_edge)
 
 
+def _triangle_rule(n: int = 6):
+    """Collapsed Gauss–Legendre rule on the unit triangle: barycentric points (n², 3) and
+    weights summing to 1/2 (exact for polynomials of degree 2n - 2)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = (x + 1) / 2, w / 2
+    a, b = np.meshgrid(x, x, indexing="ij")
+    wa, wb = np.meshgrid(w, w, indexing="ij")
+    s = a.ravel()
+    t = (b * (1 - a)).ravel()
+    return np.stack([1 - s - t, s, t], axis=1), (wa * wb * (1 - a)).ravel()
+
+
+def patch_areas(patches: np.ndarray, n: int = 6) -> np.ndarray:
+    """(..., ) area of quartic triangular patches (..., 15, 3): ∫ |x_1 × x_2| (2)."""
+    from .bernstein import tri_basis
+
+    rst, w = _triangle_rule(n)
+    D1, D2, _ = derivative_matrices(4)
+    B3 = tri_basis(3, rst)  # (M, 10)
+    x1 = np.einsum("ma,...ad->...md", B3, np.einsum("ab,...bd->...ad", D1, patches))
+    x2 = np.einsum("ma,...ad->...md", B3, np.einsum("ab,...bd->...ad", D2, patches))
+    return (np.linalg.norm(np.cross(x1, x2), axis=-1) * w).sum(axis=-1)
+
+
 def sample_points(surface, n_per_patch: int = 4, seed: int = 0):
     """Random points on every sub-patch with their barycentric parameters."""
     rng = np.random.default_rng(seed)

@@ -105,7 +105,7 @@ def _build(V, F, N, repair=True):
     from ..mesh import Mesh, validate_mesh
 
     mesh = validate_mesh(Mesh.from_arrays(V, F, N))
-    return mesh, interpolate(mesh, allow_folds=True, repair=repair)
+    return mesh, interpolate(mesh, allow_folds=True, repair=repair, fallback=False)
 
 
 def _levels(dev, tol):

@@ -1,30 +1,51 @@
-"""Build an LN spline surface from a mesh: edge cubics, macro elements, certificate, repair.
+"""Build a G¹ spline surface from a cleaned mesh: LN elements where they are regular,
+fallback elements elsewhere.
 
-Pipeline (vectorised over elements; the repair steps only touch the few folded ones):
+Pipeline (stages over one :class:`_State`, vectorised over elements):
 
-1. edge cubics (26)–(27) for every mesh edge; every element's sub-patches (19)–(23),
-   (9) and (33) with the paper's defaults (unit normals, centre normal = mean);
-2. exact Bernstein certificate of J = (x_1 × x_2)·N for every sub-patch;
-3. folded elements: tilt the centre normal inside the affine plane of the vertex normals
-   (J at the element's outer corners is linear in it: a small LP per element), re-solve
-   and re-certify;
-4. still folded: rescale the normals of the offending vertices (changes the edge cubics
-   of every element around them; all of those are re-solved and re-certified);
-5. what remains is reported (element index and vertices).
+1. **edges** -- the LN cubic (26)–(27) of every smooth edge, from its end normals with
+   their lengths, and whether LN elements can use it (it exists, Lemma 5, and runs
+   forward); crease edges are never LN edges (:mod:`.edges`);
+2. **LN elements** -- every triangle whose three edges are usable gets the LN macro
+   element (19)–(23), (9), (33) and its exact Bernstein certificate; folded ones are
+   repaired by tilting the centre normal, then (when few) by rescaling the normals of a
+   vertex side (:mod:`.repair`);
+3. **fallback elements** -- every other triangle gets the G¹ Clough–Tocher element of
+   :mod:`.fallback`.  The edges of certified LN elements stay LN edges (their fields
+   are linear, so the fallback neighbours meet them G¹ exactly); all other edges become
+   Hermite or crease curves, which always run forward.  A fallback element that folds
+   next to an LN element turns that neighbour into a fallback element too (its edge
+   becomes a Hermite curve), for a few rounds;
+4. **planar fallback elements** -- a fallback element whose normals are all parallel and
+   whose control points lie in one plane is exactly planar: an LN element with a
+   constant normal field (exact offset: a translation);
+5. what stays folded is reported (element and vertices) and refused unless
+   ``allow_folds``.
+
+With ``fallback=False`` (``lnsurf-cad convert``, ``--no-fallback``) step 3 is skipped: the
+elements that are not LN stay folded or failed, as in the paper's scheme.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..bernstein import elevate_curve
 from ..errors import ConstructionError
-from . import regularity as rg
-from .boundary import edge_cubics
-from .centre_lp import lp_alphas
-from .macro import solve_elements
+from . import edges as ek
+from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
+from .elements import element_fixed, flat_patches, solve_and_certify
+from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
+from .bisect import bisect_elements
+from .fallback import build_fallback, certify_fallback
+from .fans import end_directions, fix_fans
+from .flips import delaunay_flips
+from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
 from .surface import (
+    BAD_STATUS,
     FAILED,
+    FALLBACK,
     FOLDED,
     REGULAR,
     REPAIRED_CENTRE,
@@ -34,153 +55,132 @@ from .surface import (
     LNSurface,
 )
 
-RESIDUAL_TOL = 1e-9  # relative LN residual above which an element counts as failed
 PARABOLIC_DET = 1e-6  # |det(m0, m1, m2)| of unit normals below this: (nearly) parabolic
-_ALPHA_SAMPLES = np.array([[0.5, 0.25, 0.25], [0.25, 0.5, 0.25], [0.25, 0.25, 0.5]])
-MAX_LENGTH_REPAIRS = 20  # folded elements beyond which the (local, serial) search is skipped
-_LENGTH_FACTORS = (0.85, 1.2, 0.7, 1.4, 0.5, 2.0)
+DEMOTION_ROUNDS = 6  # rounds of turning LN neighbours of folded fallback elements
+PLANAR_TOL = 1e-12  # relative out-of-plane distance of a planar fallback element
+SPLIT_ROUNDS = 4  # rounds of bisecting the elements that stay folded
+LN_GOOD = (REGULAR, REPAIRED_CENTRE, REPAIRED_LENGTHS)
 
 
-def _sub_patch_normals(normals4: np.ndarray) -> np.ndarray:
-    """(T, 3, 3, 3): n1, n2, n3 of sub-patch l = (m[(l+1)%3], m[(l+2)%3], c), eq. (19)."""
-    order = np.array([[1, 2, 3], [2, 0, 3], [0, 1, 3]])
-    return normals4[:, order]
+@dataclass
+class _Elements:
+    """Per-element arrays being built (edited in place by the stages)."""
 
-
-def _element_fixed(cubics, face_edges, forward):
-    """(T, 15, 3) outer-boundary points: the degree-elevated edge cubics, oriented."""
-    q = elevate_curve(cubics)[face_edges]  # (T, 3, 5, 3)
-    q = np.where(forward[..., None, None], q, q[:, :, ::-1])
-    return q.reshape(len(face_edges), 15, 3)
-
-
-def _solve_and_certify(fixed, normals4):
-    patches, resid = solve_elements(fixed, normals4)
-    pn = _sub_patch_normals(normals4)
-    J = rg.jacobian_coefficients(patches, pn).reshape(-1, 36)
-    finite = np.isfinite(J).all(axis=1)
-    scale = np.abs(np.nan_to_num(J, nan=0.0, posinf=0.0, neginf=0.0)).max(axis=1)
-    scale[~finite] = 1.0
-    scale = np.maximum(scale, 1e-300)
-    status_p = np.full(len(J), rg.FOLDED)
-    jmin = np.full(len(J), -np.inf)
-    if finite.any():
-        status_p[finite], jmin[finite] = rg.certify(J[finite], scale[finite])
-    T = len(fixed)
-    status_p = status_p.reshape(T, 3)
-    status = np.full(T, REGULAR)
-    status[(status_p == rg.UNDECIDED).any(axis=1)] = UNDECIDED
-    status[(status_p == rg.FOLDED).any(axis=1)] = FOLDED
-    status[~(resid < RESIDUAL_TOL)] = FAILED
-    return patches, pn, status, resid, jmin.reshape(T, 3)
-
-
-def _corner_jacobians(fixed, normals4):
-    """J at the six outer corners of each element (2 per sub-patch), relative scale."""
-    patches, _ = solve_elements(fixed, normals4)
-    J = rg.jacobian_coefficients(patches, _sub_patch_normals(normals4))  # (T, 3, 36)
-    return J[:, :, rg.corner_positions()[:2]].reshape(len(fixed), 6)
+    patches: np.ndarray
+    pn: np.ndarray
+    status: np.ndarray
+    resid: np.ndarray
+    jmin: np.ndarray
 
 
 class _State:
-    """Mutable working arrays of the build (vectorised; repairs edit slices)."""
+    """Mesh data, normal lengths and edge curves of one build."""
 
-    def __init__(self, V, N, faces, edges, face_edges, forward):
-        self.V, self.N, self.faces = V, N, faces
-        self.edges, self.face_edges, self.forward = edges, face_edges, forward
-        T = len(faces)
-        self.scale = np.ones(len(V))
+    def __init__(self, mesh, fallback: bool):
+        from ..mesh import crease_edge_mask, edge_face_table, mesh_edges, wedges_of
+
+        self.V = np.asarray(mesh.vertices, float)
+        self.faces = np.asarray(mesh.faces, np.int64)
+        cn = np.asarray(mesh.face_corner_normals(), float)
+        self.cn = cn / np.linalg.norm(cn, axis=2, keepdims=True)
+        self.wedge, n_w = wedges_of(mesh)
+        self.scale = np.ones(n_w)
+        self.edges, self.face_edges, self.forward, _ = mesh_edges(self.faces)
+        E = len(self.edges)
+        self.ef = edge_face_table(self.face_edges, E)
+        self.crease = crease_edge_mask(self.faces, self.wedge)
+        T = len(self.faces)
         self.alpha = np.full((T, 3), 1 / 3)
+        self.fallback = fallback
+        # corner index of each edge end in the edge's first and second face
+        self.end_corner = np.zeros((E, 2, 2), dtype=np.int64)
+        for side in (0, 1):
+            t = np.maximum(self.ef[:, side], 0)
+            for end in (0, 1):
+                self.end_corner[:, side, end] = np.argmax(
+                    self.faces[t] == self.edges[:, end, None], axis=1)
+        self.kind = np.where(self.crease, ek.CREASE, ek.LN)
+        self.ln_cubics, self.ln_usable, self.parallel = self.ln_edge_curves()
+        self.cubics = self.ln_cubics.copy()
 
-    def cubics(self, edge_ids=None):
-        e = self.edges if edge_ids is None else self.edges[edge_ids]
-        m = self.N * self.scale[:, None]
-        cub, parallel = edge_cubics(self.V[e[:, 0]], self.V[e[:, 1]], m[e[:, 0]], m[e[:, 1]])
-        return cub, parallel
+    def corner_m(self, tris) -> np.ndarray:
+        """(t, 3, 3) corner normals of elements ``tris`` with their lengths."""
+        return self.cn[tris] * self.scale[self.wedge[tris]][..., None]
 
-    def normals4(self, tri_ids):
-        m = (self.N * self.scale[:, None])[self.faces[tri_ids]]  # (t, 3, 3)
-        c = np.einsum("ti,tid->td", self.alpha[tri_ids], m)
-        return np.concatenate([m, c[:, None]], axis=1)
+    def end_normals(self, edge_ids, side: int = 0):
+        """Scaled normals at the two ends of edges, as seen by their face ``side``."""
+        t = self.ef[edge_ids, side]
+        m = self.cn[t] * self.scale[self.wedge[t]][..., None]
+        k = self.end_corner[edge_ids, side]
+        r = np.arange(len(edge_ids))
+        return m[r, k[:, 0]], m[r, k[:, 1]]
+
+    def ln_edge_curves(self, edge_ids=None):
+        """LN cubics of edges (all by default), their usability and parallel flags."""
+        e = np.arange(len(self.edges)) if edge_ids is None else np.asarray(edge_ids)
+        m1, m2 = self.end_normals(e)
+        cub, usable, parallel = ek.ln_edge_cubics(
+            self.V[self.edges[e, 0]], self.V[self.edges[e, 1]], m1, m2)
+        return cub, usable & ~self.crease[e], parallel
+
+    @property
+    def ln_ok(self) -> np.ndarray:
+        """(T,) elements whose three edges LN elements can use."""
+        if not self.fallback:
+            return np.ones(len(self.faces), dtype=bool)
+        return self.ln_usable[self.face_edges].all(axis=1)
 
 
-def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, progress=None):
-    """LN spline surface interpolating the mesh vertices and normals exactly.
+def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, progress=None,
+                   fallback: bool = True):
+    """G¹ spline surface interpolating the mesh vertices and normals exactly.
 
     Args:
-        mesh: a validated :class:`lnsurf_cad.mesh.Mesh` (counter-clockwise triangles,
-            unit normals).
+        mesh: a cleaned :class:`lnsurf_cad.mesh.Mesh` (counter-clockwise triangles, unit
+            normals; ``corner_normals`` at creases).
         repair: use the free choices (centre normal direction, normal lengths) on
-            elements that fold with the paper's defaults.
+            LN elements that fold with the paper's defaults.
         allow_folds: return the surface even when some elements stay folded (they are
             flagged in ``status``); otherwise raise :class:`ConstructionError`.
         progress: optional callable(stage: str, fraction: float) for progress bars.
+        fallback: build G¹ fallback elements where LN elements cannot be regular; False
+            keeps the paper's scheme only (such elements stay folded or failed).
 
     Returns:
-        The :class:`LNSurface`.
+        The :class:`LNSurface`; ``surface.exact`` marks the LN elements.
 
     Raises:
         ConstructionError: elements that stay folded or have no solution.
     """
-    from ..mesh import mesh_edges
-
-    V = np.asarray(mesh.vertices, float)
-    N = np.asarray(mesh.normals, float)
-    faces = np.asarray(mesh.faces, np.int64)
-    edges, face_edges, forward, _counts = mesh_edges(faces)
-    st = _State(V, N, faces, edges, face_edges, forward)
-    notes: list[str] = []
-    report = lambda s, f: progress(s, f) if progress else None  # noqa: E731
-
-    report("edge curves", 0.0)
-    cubics, parallel = st.cubics()
-    report("macro elements", 0.1)
-    T = len(faces)
-    all_t = np.arange(T)
-    fixed = _element_fixed(cubics, face_edges, forward)
-    patches, pn, status, resid, jmin = _solve_and_certify(fixed, st.normals4(all_t))
-    n_flat = _flat_elements(st, parallel, fixed, patches, pn, status, resid, jmin)
-    report("certificate", 0.8)
-    n_default_bad = int((status != REGULAR).sum())
-
-    n_centre = n_len = 0
-    if repair and n_default_bad:
-        n_centre = _repair_centre(st, cubics, patches, pn, status, resid, jmin)
-        report("repair", 0.9)
-        left = int(((status == FOLDED) | (status == UNDECIDED)).sum())
-        if 0 < left <= max(MAX_LENGTH_REPAIRS, 0.02 * T):
-            cubics, n_len = _repair_lengths(st, cubics, patches, pn, status, resid, jmin)
-        elif left:
-            notes.append(
-                f"{left} element(s) still folded: too many for the normal-length search "
-                f"(at most {max(MAX_LENGTH_REPAIRS, int(0.02 * T))}); the data or the mesh "
-                "need refining there"
-            )
-
-    det = np.abs(np.linalg.det(N[faces]))
-    parabolic = np.nonzero(det < PARABOLIC_DET)[0]
-    if len(parabolic):
-        notes.append(
-            f"{len(parabolic)} parabolic element(s) (|det(m0,m1,m2)| < {PARABOLIC_DET:g}, "
-            f"min {det.min():.2e}): LN patches there are parabolic everywhere (Remark 1), "
-            f"no exact offset; first: {', '.join(map(str, parabolic[:8]))}"
-        )
-    if parallel.any():
-        notes.append(f"{int(parallel.sum())} edge(s) with parallel normals: straight, planar")
-    if n_flat:
-        notes.append(f"{n_flat} planar element(s) (three parallel normals): exact flat patches")
-    if n_default_bad:
-        notes.append(
-            f"{n_default_bad} element(s) not regular with the paper's defaults; "
-            f"repaired by tilting the centre normal: {n_centre}, "
-            f"by rescaling vertex normals: {n_len}"
-        )
-    bad = np.nonzero(status >= FOLDED)[0]
+    report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
+    flips = inserted = 0
+    if fallback:
+        mesh, flips = _planar_flips(mesh)
+    for split_round in range(SPLIT_ROUNDS + 1):
+        st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
+        bad = np.nonzero(np.isin(out.status, BAD_STATUS))[0]
+        if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS:
+            break
+        report(f"inserting vertices ({split_round + 1})", 0.8)
+        mesh, n = bisect_elements(mesh, st, bad)
+        if n == 0:
+            break
+        inserted += n
+    notes = _notes(st, out, exact, counts, fb)
+    if inserted:
+        notes.insert(0, f"{inserted} vertices inserted (longest-edge bisection of elements "
+                        "that folded; the input vertices and normals are kept)")
+    if flips:
+        notes.insert(0, f"{flips} edge(s) flipped inside planar regions (Delaunay; the "
+                        "vertices and the plane are unchanged)")
+    bad = np.nonzero(np.isin(out.status, BAD_STATUS))[0]
     surface = LNSurface(
-        vertices=V, normals=N, faces=faces, normal_scale=st.scale.copy(),
-        centre_alpha=st.alpha.copy(), edges=edges, face_edges=face_edges,
-        face_edge_forward=forward, edge_cubics=cubics, patches=patches, patch_normals=pn,
-        status=status, ln_residual=resid, jacobian_min=jmin, notes=tuple(notes),
+        vertices=st.V, normals=np.asarray(mesh.normals, float), faces=st.faces,
+        normal_scale=st.scale[st.wedge], centre_alpha=st.alpha.copy(), edges=st.edges,
+        face_edges=st.face_edges, face_edge_forward=st.forward, edge_cubics=st.cubics,
+        patches=out.patches, patch_normals=out.pn, status=out.status, ln_residual=out.resid,
+        jacobian_min=out.jmin, notes=tuple(notes), corner_normals=st.cn, exact=exact,
+        edge_kind=st.kind.copy(),
     )
     if len(bad) and not allow_folds:
         raise ConstructionError(_bad_message(surface, bad), elements=bad)
@@ -188,33 +188,245 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     return surface
 
 
-def _flat_elements(st, parallel, fixed, patches, pn, status, resid, jmin) -> int:
-    """Elements with three parallel normals and straight edges are planar: the exact LN
-    element is the flat Clough–Tocher split (constant normal), elevated to degree 4.
-    (The general system is degenerate there: every point in the plane satisfies (9).)"""
-    flat = parallel[st.face_edges].all(axis=1)
-    if not flat.any():
-        return 0
-    t = np.nonzero(flat)[0]
-    V = st.V[st.faces[t]]  # (f, 3, 3)
-    c = V.mean(axis=1)
-    from ..bernstein import tri_indices
+# ---------------------------------------------------------------- stages
 
-    ijk = tri_indices(4) / 4.0  # linear patch: b_ijk = (i r + j s + k t)/4 corners
+
+def _build_once(mesh, fallback: bool, repair: bool, report):
+    """One build of every element: LN where regular, fallback elsewhere."""
+    st = _State(mesh, fallback)
+    if not fallback and st.crease.any():
+        raise ConstructionError(
+            f"{int(st.crease.sum())} crease edge(s) (a vertex with different normals on two "
+            "sides): creases need the fallback elements (drop --no-fallback)")
+    T = len(st.faces)
+    out = _Elements(np.zeros((T, 3, 15, 3)), np.zeros((T, 3, 3, 3)), np.full(T, FAILED),
+                    np.full(T, np.inf), np.full((T, 3), -np.inf))
+    report("macro elements", 0.1)
+    counts = _ln_stage(st, out, repair)
+    report("certificate", 0.6)
+    fb = {}
+    if fallback:
+        report("fallback elements", 0.7)
+        fb = _fallback_stage(st, out)
+    exact = np.isin(out.status, LN_GOOD)
+    if fallback:
+        exact |= _planar_fallback(st, out)
+    return st, out, exact, counts, fb
+
+
+def _planar_flips(mesh):
+    """Delaunay flips of the slivers inside planar regions (:mod:`.flips`)."""
+    from dataclasses import replace
+
+    from ..mesh import wedges_of
+
+    wedge, _ = wedges_of(mesh)
+    faces, cn, n = delaunay_flips(np.asarray(mesh.vertices, float), mesh.faces,
+                                  mesh.face_corner_normals(), wedge)
+    if n == 0:
+        return mesh, 0
+    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
+                   face_lines=None), n
+
+
+def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:
+    """LN elements for the triangles whose edges allow them; repairs; counts for notes."""
+    tris = np.nonzero(st.ln_ok)[0]
+    counts = {"tried": len(tris), "default_bad": 0, "centre": 0, "lengths": 0, "flat": 0,
+              "length_search_skipped": 0}
+    if len(tris) == 0:
+        return counts
+    fixed = element_fixed(st.ln_cubics, st.face_edges[tris], st.forward[tris])
+    m = st.corner_m(tris)
+    if repair:
+        p, pn, status, resid, jmin, alpha = solve_with_centre(fixed, m, st.alpha[tris])
+        st.alpha[tris] = alpha
+    else:
+        n4 = np.concatenate([m, m.mean(axis=1, keepdims=True)], axis=1)
+        p, pn, status, resid, jmin = solve_and_certify(fixed, n4)
+    flat = st.parallel[st.face_edges[tris]].all(axis=1)
+    if flat.any():
+        f = tris[flat]
+        p[flat], pn[flat], status[flat], jmin[flat] = flat_patches(st.V[st.faces[f]],
+                                                                  st.corner_m(f))
+        resid[flat] = 0.0
+        counts["flat"] = int(flat.sum())
+    out.patches[tris], out.pn[tris], out.status[tris] = p, pn, status
+    out.resid[tris], out.jmin[tris] = resid, jmin
+    counts["default_bad"] = int(np.count_nonzero(status != REGULAR))
+    counts["centre"] = int(np.count_nonzero(status == REPAIRED_CENTRE))
+    left = int(np.isin(out.status[tris], (FOLDED, UNDECIDED)).sum())
+    if repair and left:
+        if left <= max(MAX_LENGTH_REPAIRS, 0.02 * len(st.faces)):
+            counts["lengths"] = repair_lengths(st, _wedge_elements(st), out)
+            st.cubics = st.ln_cubics.copy()
+        else:
+            counts["length_search_skipped"] = left
+    return counts
+
+
+def _wedge_elements(st: _State):
+    """callable(w) -> elements with a corner in wedge w (CSR over the corners)."""
+    order = np.argsort(st.wedge.ravel(), kind="stable")
+    start = np.concatenate([[0], np.cumsum(np.bincount(st.wedge.ravel(),
+                                                       minlength=len(st.scale)))])
+    return lambda w: order[start[w] : start[w + 1]] // 3
+
+
+def _fallback_stage(st: _State, out: _Elements) -> dict:
+    """Fallback elements for every triangle without a certified LN element."""
+    ln_elem = np.isin(out.status, LN_GOOD)
+    first_ln = int(ln_elem.sum())
+    for _round in range(DEMOTION_ROUNDS):
+        _assign_edges(st, ln_elem)
+        tris = np.nonzero(~ln_elem)[0]
+        if len(tris) == 0:
+            break
+        fixed = element_fixed(st.cubics, st.face_edges[tris], st.forward[tris])
+        p, ref, _res = build_fallback(fixed, _side_fields(st, tris), st.cn[tris])
+        status_p, jmin = certify_fallback(p, ref)
+        regular = (status_p == 0).all(axis=1)
+        out.patches[tris], out.pn[tris], out.jmin[tris] = p, ref, jmin
+        out.resid[tris] = np.inf
+        out.status[tris] = np.where(regular, FALLBACK, np.where((status_p == 1).any(axis=1),
+                                                                FOLDED, UNDECIDED))
+        demote = _ln_neighbours_across_ln_edges(st, tris[~regular], ln_elem)
+        if len(demote) == 0:
+            break
+        ln_elem[demote] = False
+    _assign_edges(st, ln_elem)
+    return {"demoted": first_ln - int(ln_elem.sum())}
+
+
+def _assign_edges(st: _State, ln_elem: np.ndarray) -> None:
+    """LN curves on the edges of LN elements, Hermite / crease curves on all others."""
+    on_ln = np.zeros(len(st.edges), dtype=bool)
+    on_ln[st.face_edges[ln_elem].ravel()] = True
+    st.kind = np.where(on_ln, ek.LN, np.where(st.crease, ek.CREASE, ek.HERMITE))
+    st.cubics = st.ln_cubics.copy()
+    for kind in (ek.HERMITE, ek.CREASE):
+        e = np.nonzero(st.kind == kind)[0]
+        if len(e) == 0:
+            continue
+        sides = [st.end_normals(e, 0)]
+        if kind == ek.CREASE:
+            sides.append(st.end_normals(e, 1))
+        st.cubics[e] = ek.non_ln_cubics(st.V[st.edges[e, 0]], st.V[st.edges[e, 1]], sides)
+    dirs = end_directions(st.cubics)
+    _angles, st.bad_corner = fix_fans(st, dirs)
+    h = np.nonzero(st.kind == ek.HERMITE)[0]
+    if len(h):
+        st.cubics[h] = ek.hermite_cubics(st.V[st.edges[h, 0]], st.V[st.edges[h, 1]],
+                                         dirs[h, 0], -dirs[h, 1])
+
+
+def _side_fields(st: _State, tris: np.ndarray) -> np.ndarray:
+    """(t, 3, 4, 3) normal field along the outer edge of every sub-patch, from its
+    r-vertex to its s-vertex: linear on LN edges, y' × g on the others."""
+    m = st.corner_m(tris)
+    out = np.empty((len(tris), 3, 4, 3))
     for l in range(3):
-        corners = np.stack([V[:, (l + 1) % 3], V[:, (l + 2) % 3], c], axis=1)
-        patches[t, l] = np.einsum("mk,fkd->fmd", ijk, corners)
-    m = st.N[st.faces[t]]
-    n4 = np.concatenate([m, m.mean(axis=1, keepdims=True)], axis=1)
-    pn[t] = _sub_patch_normals(n4)
-    J = rg.jacobian_coefficients(patches[t], pn[t]).reshape(-1, 36)
-    sc = np.maximum(np.abs(J).max(axis=1), 1e-300)
-    st_p, jm = rg.certify(J, sc)
-    ok = (st_p.reshape(-1, 3) == rg.REGULAR).all(axis=1)
-    status[t] = np.where(ok, REGULAR, FOLDED)
-    resid[t] = 0.0
-    jmin[t] = jm.reshape(-1, 3)
-    return int(len(t))
+        e = st.face_edges[tris, l]
+        cub = np.where(st.forward[tris, l, None, None], st.cubics[e], st.cubics[e][:, ::-1])
+        mr, ms = m[:, (l + 1) % 3], m[:, (l + 2) % 3]
+        lin = st.kind[e] == ek.LN
+        out[:, l] = np.where(lin[:, None, None], ek.linear_field(mr, ms),
+                             ek.cross_field(cub, mr, ms))
+    return out
+
+
+def _ln_neighbours_across_ln_edges(st: _State, folded: np.ndarray, ln_elem) -> np.ndarray:
+    """LN elements across an LN edge from the given (folded fallback) elements."""
+    if len(folded) == 0:
+        return folded
+    e = st.face_edges[folded].ravel()
+    e = e[st.kind[e] == ek.LN]
+    other = st.ef[e]
+    other = other[other >= 0]
+    return np.unique(other[ln_elem[other]])
+
+
+def _planar_fallback(st: _State, out: _Elements) -> np.ndarray:
+    """(T,) fallback elements that are exactly planar (parallel normals, control points in
+    their plane): LN elements with a constant normal field."""
+    T = len(st.faces)
+    planar = np.zeros(T, dtype=bool)
+    cand = np.nonzero(out.status == FALLBACK)[0]
+    if len(cand) == 0:
+        return planar
+    n = st.cn[cand]
+    par = (np.linalg.norm(np.cross(n[:, 0], n[:, 1]), axis=1) < 1e-12) & (
+        np.linalg.norm(np.cross(n[:, 0], n[:, 2]), axis=1) < 1e-12) & (
+        np.einsum("td,td->t", n[:, 0], n[:, 1]) > 0) & (
+        np.einsum("td,td->t", n[:, 0], n[:, 2]) > 0)
+    if not par.any():
+        return planar
+    c = cand[par]
+    P = out.patches[c].reshape(len(c), -1, 3)
+    h = np.einsum("tpd,td->tp", P - st.V[st.faces[c, 0]][:, None], st.cn[c, 0])
+    size = np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1)
+    flat = np.abs(h).max(axis=1) <= PLANAR_TOL * np.maximum(size, 1e-300)
+    k = c[flat]
+    planar[k] = True
+    out.status[k] = REGULAR
+    out.pn[k] = st.cn[k, 0][:, None, None, :]
+    out.resid[k] = 0.0
+    return planar
+
+
+# ---------------------------------------------------------------- messages
+
+
+def _notes(st: _State, out: _Elements, exact, counts, fb) -> list[str]:
+    notes: list[str] = []
+    T = len(st.faces)
+    det = np.abs(np.linalg.det(st.cn))
+    parabolic = np.nonzero((det < PARABOLIC_DET) & exact)[0]
+    n_planar = int(np.count_nonzero(_all_parallel(st.cn) & exact))
+    if len(parabolic) - n_planar > 0:
+        notes.append(
+            f"{len(parabolic) - n_planar} parabolic LN element(s) (|det(m0,m1,m2)| < "
+            f"{PARABOLIC_DET:g}): parabolic everywhere (Remark 1), their offsets are "
+            "approximated"
+        )
+    if n_planar:
+        notes.append(f"{n_planar} planar element(s) (parallel normals): exact flat patches")
+    if counts["default_bad"]:
+        notes.append(
+            f"{counts['default_bad']} LN element(s) not regular with the paper's defaults; "
+            f"repaired by tilting the centre normal: {counts['centre']}, by rescaling "
+            f"vertex normals: {counts['lengths']}"
+        )
+    if counts["length_search_skipped"] and not st.fallback:
+        n = counts["length_search_skipped"]
+        notes.append(
+            f"{n} element(s) still folded: too many for the normal-length search "
+            f"(at most {max(MAX_LENGTH_REPAIRS, int(0.02 * T))}); the data or the mesh "
+            "need refining there"
+        )
+    n_fb = int(np.count_nonzero(out.status == FALLBACK))
+    if n_fb:
+        no_ln = int(np.count_nonzero(~st.ln_ok))
+        notes.append(
+            f"{n_fb} fallback element(s) (G1 Clough-Tocher, not LN: offsets approximated): "
+            f"{no_ln} with an edge LN elements cannot use (crease, Lemma 5, or a cubic "
+            f"running backwards), the others folded as LN elements"
+            + (f" ({fb['demoted']} next to a folded fallback element)" if fb.get("demoted")
+               else "")
+        )
+    kinds = np.bincount(st.kind, minlength=3)
+    if kinds[ek.HERMITE] or kinds[ek.CREASE]:
+        notes.append(
+            f"edge curves: {kinds[ek.LN]} LN, {kinds[ek.HERMITE]} Hermite, "
+            f"{kinds[ek.CREASE]} crease (C0)"
+        )
+    return notes
+
+
+def _all_parallel(cn):
+    a = np.linalg.norm(np.cross(cn[:, 0], cn[:, 1]), axis=1)
+    b = np.linalg.norm(np.cross(cn[:, 0], cn[:, 2]), axis=1)
+    return (a < 1e-9) & (b < 1e-9)
 
 
 def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:
@@ -225,134 +437,7 @@ def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:
         parts.append(f"element {t} (vertices {a}, {b}, {c}): {what}")
     more = f" and {len(bad) - 6} more" if len(bad) > 6 else ""
     return (
-        f"{len(bad)} of {surface.n_elements} LN elements are not regular: "
+        f"{len(bad)} of {surface.n_elements} elements are not regular: "
         + "; ".join(parts) + more
         + " — refine the mesh there, or pass --allow-folds to write it flagged"
     )
-
-
-def _centre_lp_alphas(fixed, m) -> np.ndarray:
-    """LP choice of the centre-normal weights α for elements (fixed points, normals m).
-
-    J at the element's outer corners is linear in α (ln-regularity.md): it is measured
-    at three α samples, then the LP (:mod:`lnsurf_cad.ln.centre_lp`) is solved for all elements at
-    once (:func:`lnsurf_cad.ln.centre_lp.lp_alphas`, same optimum).  Elements
-    without a feasible direction keep α = 1/3 (returned as NaN rows).
-    """
-    n = len(fixed)
-    n4 = [np.concatenate([m, np.einsum("i,tid->td", a, m)[:, None]], axis=1)
-          for a in _ALPHA_SAMPLES]  # one batch for the three samples
-    J3 = _corner_jacobians(np.concatenate([fixed] * 3), np.concatenate(n4))
-    Js = np.stack([J3[i * n : (i + 1) * n] for i in range(3)], axis=2)  # (F, 6, 3)
-    Jmat = Js @ np.linalg.inv(_ALPHA_SAMPLES.T)  # corner values = Jmat @ α
-    out = np.full((len(fixed), 3), np.nan)
-    fin = np.isfinite(Jmat).all(axis=(1, 2))
-    out[fin] = lp_alphas(Jmat[fin])  # exact and batched
-    return out
-
-
-def _solve_with_centre(st, cubics, tris):
-    """Solve elements ``tris`` with their current α; re-solve the non-regular ones with the
-    LP centre normal.  Returns arrays for ``tris`` and the α used (no side effects)."""
-    fixed = _element_fixed(cubics, st.face_edges[tris], st.forward[tris])
-    m = (st.N * st.scale[:, None])[st.faces[tris]]
-    return _solve_fixed_with_centre(fixed, m, st.alpha[tris].copy())
-
-
-def _solve_fixed_with_centre(fixed, m, alpha):
-    """:func:`_solve_with_centre` for given boundary points, vertex normals and α."""
-    n4 = np.concatenate([m, np.einsum("ti,tid->td", alpha, m)[:, None]], axis=1)
-    p, pn, status, resid, jmin = _solve_and_certify(fixed, n4)
-    bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
-    if len(bad):
-        new = _centre_lp_alphas(fixed[bad], m[bad])
-        has = np.isfinite(new).all(axis=1)
-        sel = bad[has]
-        if len(sel):
-            n4s = np.concatenate(
-                [m[sel], np.einsum("ti,tid->td", new[has], m[sel])[:, None]], axis=1
-            )
-            p2, pn2, s2, r2, j2 = _solve_and_certify(fixed[sel], n4s)
-            ok = s2 == REGULAR
-            k = sel[ok]
-            p[k], pn[k], resid[k], jmin[k] = p2[ok], pn2[ok], r2[ok], j2[ok]
-            status[k] = REPAIRED_CENTRE
-            alpha[k] = new[has][ok]
-    return p, pn, status, resid, jmin, alpha
-
-
-def _repair_centre(st, cubics, patches, pn, status, resid, jmin) -> int:
-    """Tilt the centre normal of folded elements (notes: ln-regularity.md, step 2)."""
-    bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
-    if len(bad) == 0:
-        return 0
-    p2, pn2, s2, r2, j2, a2 = _solve_with_centre(st, cubics, bad)
-    ok = s2 == REPAIRED_CENTRE
-    sel = bad[ok]
-    patches[sel], pn[sel], resid[sel], jmin[sel] = p2[ok], pn2[ok], r2[ok], j2[ok]
-    status[sel] = REPAIRED_CENTRE
-    st.alpha[sel] = a2[ok]
-    return int(ok.sum())
-
-
-def _repair_lengths(st, cubics, patches, pn, status, resid, jmin):
-    """Rescale vertex normals around still-folded elements (step 3), greedily."""
-    n_fixed = 0
-    from ..mesh import vertex_faces
-
-    V2T = vertex_faces(st.faces, len(st.V))
-    for _round in range(2):
-        bad = np.nonzero((status == FOLDED) | (status == UNDECIDED))[0]
-        if len(bad) == 0:
-            break
-        for t in bad:
-            if status[t] < FOLDED:
-                continue  # fixed meanwhile by a neighbour's change
-            for v in st.faces[t]:
-                if _try_vertex_lengths(st, int(v), V2T, cubics, patches, pn, status, resid, jmin):
-                    n_fixed += 1
-                    break
-    return cubics, n_fixed
-
-
-def _try_vertex_lengths(st, v, V2T, cubics, patches, pn, status, resid, jmin) -> bool:
-    """Rescale the normal at vertex v (changes the cubics of its edges, so every element
-    around v is re-solved, with the centre repair, and re-certified); keep the first
-    factor that reduces the folded elements around v without folding a regular one.
-
-    All factors are tried in one batched solve (the trials are independent); the first
-    acceptable one in the order of ``_LENGTH_FACTORS`` wins, as in a serial search."""
-    tri_of, start = V2T
-    tris = tri_of[start[v] : start[v + 1]]
-    edge_ids = np.unique(st.face_edges[tris])
-    was_bad = status[tris] >= FOLDED
-    before_bad = int(was_bad.sum())
-    old = st.scale[v]
-    cubs, fixed, ms = [], [], []
-    try:
-        for f in _LENGTH_FACTORS:
-            st.scale[v] = old * f
-            cub, _ = st.cubics(edge_ids)
-            trial = cubics.copy()
-            trial[edge_ids] = cub
-            cubs.append(cub)
-            fixed.append(_element_fixed(trial, st.face_edges[tris], st.forward[tris]))
-            ms.append((st.N * st.scale[:, None])[st.faces[tris]])
-    finally:
-        st.scale[v] = old
-    n = len(tris)
-    alpha0 = np.tile(st.alpha[tris], (len(_LENGTH_FACTORS), 1))
-    P, PN, S, R, J, A = _solve_fixed_with_centre(np.concatenate(fixed), np.concatenate(ms),
-                                                 alpha0)
-    for i, f in enumerate(_LENGTH_FACTORS):
-        sl = slice(i * n, (i + 1) * n)
-        s2 = S[sl]
-        bad2 = s2 >= FOLDED
-        if int(bad2.sum()) < before_bad and not (bad2 & ~was_bad).any():
-            st.scale[v] = old * f
-            cubics[edge_ids] = cubs[i]
-            patches[tris], pn[tris], resid[tris], jmin[tris] = P[sl], PN[sl], R[sl], J[sl]
-            st.alpha[tris] = A[sl]
-            status[tris] = np.where(bad2, s2, np.where(was_bad, REPAIRED_LENGTHS, s2))
-            return not bad2.any()
-    return False

@@ -15,6 +15,12 @@ REPAIRED_LENGTHS = 2  # regular after rescaling vertex normals
 FOLDED = 3  # a sub-patch folds (J < 0 somewhere), not repaired
 UNDECIDED = 4  # certificate inconclusive after subdivision
 FAILED = 5  # the linear system had no consistent solution (degenerate data)
+FALLBACK = 6  # certified regular G¹ fallback element (not LN: approximate offset)
+
+#: statuses of certified regular elements (LN or fallback)
+GOOD_STATUS = (REGULAR, REPAIRED_CENTRE, REPAIRED_LENGTHS, FALLBACK)
+#: statuses of elements that are not certified regular
+BAD_STATUS = (FOLDED, UNDECIDED, FAILED)
 
 STATUS_NAMES = {
     REGULAR: "regular",
@@ -23,6 +29,7 @@ STATUS_NAMES = {
     FOLDED: "folded",
     UNDECIDED: "undecided",
     FAILED: "failed",
+    FALLBACK: "fallback (G1, not LN)",
 }
 
 
@@ -32,10 +39,11 @@ class LNSurface:
 
     Attributes:
         vertices: (V, 3) mesh vertices (interpolated exactly).
-        normals: (V, 3) unit normals at the vertices (matched exactly).
+        normals: (V, 3) unit normals at the vertices (matched exactly; at a crease vertex
+            one of its normals -- ``corner_normals`` has each side's).
         faces: (T, 3) triangles, counter-clockwise seen from the normals' side.
-        normal_scale: (V,) length of the vertex normal used in the construction
-            (1 = the paper's unit normals; other values only change the edge cubics).
+        normal_scale: (T, 3) length of each corner's normal in the construction (1 = the
+            paper's unit normals; other values only change the edge cubics).
         centre_alpha: (T, 3) affine weights of each element's centre normal
             c = Σ α_i m_i (1/3 each is the paper's mean (19)).
         edges: (E, 2) mesh edges (sorted vertex pairs).
@@ -48,10 +56,17 @@ class LNSurface:
             (v[(l+1)%3], v[(l+2)%3], centre).
         patch_normals: (T, 3, 3, 3) the vertex normals n1, n2, n3 of the linear normal
             field (7) of every sub-patch.
-        status: (T,) element status (REGULAR, REPAIRED_*, FOLDED, ...).
+        status: (T,) element status (REGULAR, REPAIRED_*, FALLBACK, FOLDED, ...).
         ln_residual: (T,) max residual of the LN conditions (9) (relative).
         jacobian_min: (T, 3) smallest value of J = (x_1 × x_2)·N found, relative.
         notes: messages for the user summary.
+        corner_normals: (T, 3, 3) unit normal at each element corner (each side of a
+            crease its own); None means ``normals[faces]``.
+        exact: (T,) bool, the element is an LN element (linear normal field: exactly
+            rational offsets); False for fallback elements (G¹ Clough–Tocher elements
+            whose ``patch_normals`` are only the reference field of their certificate).
+        edge_kind: (E,) kind of each edge curve (:mod:`lnsurf_cad.ln.edges`: LN,
+            HERMITE, CREASE), or None (all LN).
     """
 
     vertices: np.ndarray
@@ -69,6 +84,37 @@ class LNSurface:
     ln_residual: np.ndarray
     jacobian_min: np.ndarray
     notes: tuple[str, ...] = field(default=())
+    corner_normals: np.ndarray | None = None
+    exact: np.ndarray | None = None
+    edge_kind: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.corner_normals is None:
+            object.__setattr__(self, "corner_normals", self.normals[self.faces])
+        if self.exact is None:
+            object.__setattr__(self, "exact", np.isin(self.status, GOOD_STATUS[:3]))
+        if self.edge_kind is None:
+            object.__setattr__(self, "edge_kind", np.zeros(len(self.edges), dtype=np.int64))
+
+    @property
+    def crease_edges(self) -> np.ndarray:
+        """(E,) bool: edges along which the surface is only C⁰ (creases of the data)."""
+        return self.edge_kind == 2
+
+    @property
+    def n_exact(self) -> int:
+        return int(np.count_nonzero(self.exact))
+
+    def element_areas(self) -> np.ndarray:
+        """(T,) area of every macro element (Gauss–Legendre on its sub-patches)."""
+        from ..checks import patch_areas
+
+        return patch_areas(self.patches).sum(axis=1)
+
+    def exact_area_share(self) -> float:
+        """Share of the surface area covered by LN elements (exact rational offsets)."""
+        a = self.element_areas()
+        return float(a[self.exact].sum() / max(a.sum(), 1e-300))
 
     @property
     def n_elements(self) -> int:

@@ -34,6 +34,8 @@ from __future__ import annotations
 # ``os`` stays an attribute of the package: tests patch ``lnsurf_cad.mesh.os.replace``
 import os as os
 
+from .clean import CREASE_ANGLE as CREASE_ANGLE
+from .clean import clean_mesh, crease_edge_mask, wedges_of
 from .model import Mesh
 from .normals import NOTE_ESTIMATED as NOTE_ESTIMATED
 from .normals import estimate_normals
@@ -58,6 +60,9 @@ __all__ = [
     "Mesh",
     "read_mesh",
     "validate_mesh",
+    "clean_mesh",
+    "crease_edge_mask",
+    "wedges_of",
     "estimate_normals",
     "mesh_edges",
     "edge_face_table",

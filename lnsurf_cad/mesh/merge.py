@@ -18,13 +18,22 @@ def _merge_duplicates(
     polys: np.ndarray,
     vertex_lines: np.ndarray | None,
     normal_lines: np.ndarray | None,
+    strict: bool = True,
 ):
     """Merge vertices at bit-identical positions (first occurrence kept, order kept).
-    Their normals (where given) must agree.  Returns the new arrays and the merge count."""
+
+    With ``strict`` their normals (where given) must agree.  Otherwise vertices at one
+    position with different normals stay apart (a crease: :func:`lnsurf_cad.mesh.clean`
+    joins them with one normal per side).  Returns the new arrays and the merge count."""
     V = len(vertices)
     if V < 2 or not np.isfinite(vertices).all():
         return vertices, normals, polys, vertex_lines, normal_lines, 0
-    _, first, inv = np.unique(vertices + 0.0, axis=0, return_index=True, return_inverse=True)
+    key = vertices + 0.0
+    if not strict and normals is not None:
+        with np.errstate(invalid="ignore"):
+            un = np.where(has_normal[:, None], _unit(normals), 0.0)
+        key = np.concatenate([key, np.round(np.nan_to_num(un) / NORMAL_TOL)], axis=1)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inv = inv.reshape(-1)
     G = len(first)
     if G == V:
@@ -38,7 +47,7 @@ def _merge_duplicates(
         with np.errstate(invalid="ignore"):
             un = _unit(normals)
             diff = _norm(un[idx] - un[rep[grp]]) > NORMAL_TOL
-        if diff.any():
+        if strict and diff.any():
             j = int(idx[np.argmax(diff)])
             i = int(rep[inv[j]])
 
@@ -69,10 +78,11 @@ def _merge_duplicates(
 
 
 def _finish(
-    source, vertices, vertex_lines, polys, sizes, poly_lines, normals, has_normal, normal_lines
+    source, vertices, vertex_lines, polys, sizes, poly_lines, normals, has_normal, normal_lines,
+    strict: bool = True,
 ):
     vertices, normals, polys, vertex_lines, normal_lines, merged = _merge_duplicates(
-        source, vertices, normals, has_normal, polys, vertex_lines, normal_lines
+        source, vertices, normals, has_normal, polys, vertex_lines, normal_lines, strict
     )
     notes = (f"{_count(merged, 'duplicate vertex')} merged (same position)",) if merged else ()
     return _assemble(

@@ -67,6 +67,11 @@ class Mesh:
         normal_lines: (V,) file line of each vertex's normal (OBJ ``vn``), or None.
         face_quads: (F,) index into ``quads`` of the quad each triangle was split from,
             -1 for triangles of the input; None when there are no quads.
+        corner_normals: (F, 3, 3) unit normal of every face corner, or None when every
+            corner uses its vertex's normal.  Set by :func:`lnsurf_cad.mesh.clean_mesh`
+            where a vertex has several normals (a crease): each side of the crease uses
+            its own normal there.
+        cleaned: the mesh is the output of :func:`lnsurf_cad.mesh.clean_mesh`.
     """
 
     vertices: np.ndarray
@@ -81,6 +86,8 @@ class Mesh:
     vertex_lines: np.ndarray | None = None
     normal_lines: np.ndarray | None = None
     face_quads: np.ndarray | None = None
+    corner_normals: np.ndarray | None = None
+    cleaned: bool = False
 
     def __post_init__(self):
         src = str(self.source or "")
@@ -106,6 +113,18 @@ class Mesh:
         set_(self, "face_lines", _as_lines(self.face_lines, len(f)))
         set_(self, "vertex_lines", _as_lines(self.vertex_lines, len(v)))
         set_(self, "normal_lines", _as_lines(self.normal_lines, len(v)))
+        if self.corner_normals is not None:
+            cn = np.asarray(self.corner_normals, dtype=np.float64)
+            if cn.shape != (len(f), 3, 3):
+                raise _err(src, f"corner normals have shape {cn.shape}, need {(len(f), 3, 3)}")
+            set_(self, "corner_normals", np.ascontiguousarray(cn))
+        set_(self, "cleaned", bool(self.cleaned))
+
+    def face_corner_normals(self) -> np.ndarray:
+        """(F, 3, 3) the normal used at every face corner (its own, or its vertex's)."""
+        if self.corner_normals is not None:
+            return self.corner_normals
+        return self.normals[self.faces]
 
     @property
     def n_vertices(self) -> int:

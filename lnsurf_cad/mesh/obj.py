@@ -151,7 +151,7 @@ def _obj_resolve(path, raw, defined_before, total, face_of, numbers, what, mask=
     return out
 
 
-def _read_obj(path: str, data: bytes) -> Mesh:
+def _read_obj(path: str, data: bytes, strict: bool = True) -> Mesh:
     text = _decode_text(path, data, "OBJ")
     lines = text.splitlines()
     line_no = None
@@ -217,6 +217,13 @@ def _read_obj(path: str, data: bytes) -> Mesh:
     normals = None
     has_normal = None
     normal_lines = None
+    if has_n.any() and not strict:
+        # per-corner normals: one vertex per distinct (v, unit vn) pair; vertices at one
+        # position with different normals are a crease, joined by lnsurf_cad.mesh.clean
+        vertices, vlines, polys, cv, cn = _split_by_corner_normals(
+            vertices, vlines, polys, face_of, cols, cv, cn, has_n, vn_arr
+        )
+        V = len(vertices)
     if has_n.any():
         sel = np.nonzero(has_n)[0]
         sv, sn = cv[sel], cn[sel]
@@ -226,7 +233,7 @@ def _read_obj(path: str, data: bytes) -> Mesh:
         with np.errstate(invalid="ignore"):
             un = _unit(vn_arr)
             diff = (sn != vnidx[sv]) & (_norm(un[sn] - un[vnidx[sv]]) > NORMAL_TOL)
-        if diff.any():
+        if strict and diff.any():
             c = int(np.argmax(diff))
             vtx = int(sv[c])
             c0 = int(sel[first[np.searchsorted(uv, vtx)]])
@@ -253,7 +260,38 @@ def _read_obj(path: str, data: bytes) -> Mesh:
         normals[has_normal] = vn_arr[vnidx[has_normal]]
         normal_lines = np.zeros(V, dtype=np.int64)
         normal_lines[has_normal] = vnlines[vnidx[has_normal]]
-    return _finish(path, vertices, vlines, polys, sizes, flines, normals, has_normal, normal_lines)
+    return _finish(path, vertices, vlines, polys, sizes, flines, normals, has_normal, normal_lines,
+                   strict)
+
+
+def _split_by_corner_normals(vertices, vlines, polys, face_of, cols, cv, cn, has_n, vn_arr):
+    """Give every corner whose normal differs from the vertex's first one its own copy of
+    the vertex (same position and file line), one copy per distinct unit normal."""
+    with np.errstate(invalid="ignore"):
+        un = np.nan_to_num(_unit(vn_arr))
+    q = np.round(un / NORMAL_TOL).astype(np.int64)
+    key = np.concatenate([cv[:, None], np.where(has_n[:, None], q[np.maximum(cn, 0)], 0)], axis=1)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    owner = cv[first]  # vertex each (v, normal) pair belongs to
+    # the pair used first keeps the vertex index; the other pairs become new vertices,
+    # numbered in the order of their first use
+    by_owner = np.lexsort((first, owner))
+    primary = np.zeros(len(first), dtype=bool)
+    primary[by_owner[np.r_[True, owner[by_owner][1:] != owner[by_owner][:-1]]]] = True
+    if primary.all():
+        return vertices, vlines, polys, cv, cn
+    extra_pairs = np.nonzero(~primary)[0]
+    extra_pairs = extra_pairs[np.argsort(first[extra_pairs], kind="stable")]
+    new_index = owner.copy()
+    new_index[extra_pairs] = len(vertices) + np.arange(len(extra_pairs))
+    extra = owner[extra_pairs]
+    vertices = np.concatenate([vertices, vertices[extra]])
+    vlines = np.concatenate([vlines, vlines[extra]])
+    cv = new_index[inv]
+    polys = polys.copy()
+    polys[face_of, cols] = cv
+    return vertices, vlines, polys, cv, cn
 
 
 def write_obj(path, mesh: Mesh, *, keep_quads: bool = True, comment: str = "") -> None:

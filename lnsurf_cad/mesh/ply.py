@@ -29,7 +29,7 @@ _STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I", "f4
 _PLY_NORMAL_NAMES = (("nx", "ny", "nz"), ("normal_x", "normal_y", "normal_z"))
 
 
-def _read_ply(path: str, data: bytes) -> Mesh:
+def _read_ply(path: str, data: bytes, strict: bool = True) -> Mesh:
     if not data.startswith(b"ply"):
         raise _err(path, "not a PLY file (it does not start with 'ply')")
     m = re.search(rb"end_header[ \t]*\r?\n", data)
@@ -134,6 +134,7 @@ def _read_ply(path: str, data: bytes) -> Mesh:
         normals,
         has_normal,
         vertex_lines if normals is not None else None,
+        strict,
     )
 
 

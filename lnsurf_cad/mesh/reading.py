@@ -9,18 +9,30 @@ from .model import Mesh
 from .obj import _read_obj
 from .ply import _read_ply
 from .stl import _read_stl
-from .validate import validate_mesh
+from .clean import CREASE_ANGLE, clean_mesh
 
 
-def read_mesh(path, *, validate: bool = True) -> Mesh:
-    """Read an OBJ, PLY or STL file (by extension) and, by default, validate it.
+def read_mesh(path, *, validate: bool = True, strict: bool = False,
+              crease_angle: float = CREASE_ANGLE) -> Mesh:
+    """Read an OBJ, PLY or STL file (by extension) and, by default, clean it.
 
     OBJ: ``v``, ``vn`` and ``f`` lines (``f v``, ``f v/vt``, ``f v//vn``,
     ``f v/vt/vn``, negative indices); other statements are ignored.  PLY: ascii and
     binary, per-vertex ``nx ny nz``.  STL: ascii and binary (needs trimesh).  Without
     normals in the file they are estimated.  Quads are split along the shorter diagonal;
-    larger polygons are an error.  Vertices at identical positions are merged (their
-    normals must agree)."""
+    larger polygons are an error.
+
+    Args:
+        path: the file.
+        validate: clean the mesh (:func:`lnsurf_cad.mesh.clean_mesh`: coincident vertices
+            merged, creases found, duplicate/degenerate faces removed, non-manifold parts
+            split, each repair noted); False returns the mesh as read.
+        strict: refuse instead of repairing (the checks of
+            :func:`lnsurf_cad.mesh.validate_mesh`): a vertex with different normals,
+            duplicate faces, non-manifold edges, ... are errors.
+        crease_angle: dihedral angle (degrees) above which an edge is a crease, for
+            meshes without normals.
+    """
     p = os.fspath(path)
     if not os.path.exists(p):
         raise _err(p, "file not found")
@@ -34,10 +46,6 @@ def read_mesh(path, *, validate: bool = True) -> Mesh:
             data = fh.read()
     except OSError as exc:
         raise _err(p, f"cannot read file ({exc.strerror or exc})") from None
-    if ext == ".obj":
-        mesh = _read_obj(p, data)
-    elif ext == ".ply":
-        mesh = _read_ply(p, data)
-    else:
-        mesh = _read_stl(p, data)
-    return validate_mesh(mesh) if validate else mesh
+    reader = {".obj": _read_obj, ".ply": _read_ply}.get(ext, _read_stl)
+    mesh = reader(p, data, strict)
+    return clean_mesh(mesh, strict=strict, crease_angle=crease_angle) if validate else mesh

@@ -15,7 +15,7 @@ from .messages import _err
 from .model import Mesh, _assemble
 
 
-def _read_stl(path: str, data: bytes) -> Mesh:
+def _read_stl(path: str, data: bytes, strict: bool = True) -> Mesh:
     try:
         import trimesh
     except ImportError:

@@ -236,7 +236,8 @@ def validate_mesh(mesh: Mesh) -> Mesh:
     k = int(V - np.count_nonzero(used))
     if k:
         _add_note(notes, f"{_count(k, 'unused vertex')} ignored")
-    return replace(mesh, faces=faces, normals=normals, quads=quads, notes=tuple(notes))
+    return replace(mesh, faces=faces, normals=normals, quads=quads, notes=tuple(notes),
+                   cleaned=True)
 
 
 def _add_note(notes: list[str], note: str) -> None:

@@ -1,0 +1,237 @@
+"""Fallback macro elements: G¹ quartic Clough–Tocher elements without the interior LN
+conditions, for triangles where no regular LN element exists.
+
+Jüttler–Sampoli's element (Sections 4.1–4.3) satisfies the LN conditions (9) everywhere
+in its three sub-patches.  On real data that is often impossible (``real-mesh-folds.md``:
+the inner-edge tangent at a mesh vertex is fixed by the compatibility (11) and falls
+outside the corner).  The fallback element keeps what makes the spline G¹ and drops the
+rest:
+
+* the outer boundary is the shared edge curve (cubic, degree-elevated to 4), and along it
+  the cross-boundary derivative is perpendicular to the edge's **shared normal field**
+  n(u) — the linear field (1-u)·m_r + u·m_s of an LN edge (so the element is G¹ to an LN
+  neighbour exactly, Proposition 8), or the cubic field of a non-LN edge
+  (:mod:`lnsurf_cad.ln.edges`);
+* inside, the three quartic sub-patches are **C¹ in the element's barycentric domain**
+  (the classic Clough–Tocher conditions, split point = centroid), hence G¹ across the
+  inner edges without any prescribed normal there.  That removes the corner
+  compatibility (11) of LN elements: the inner-edge tangent at a vertex is the sum of
+  the two outer tangents, which lies inside the corner whenever the corner is convex.
+
+Construction (one sub-patch l has corners r = v[(l+1)%3], s = v[(l+2)%3], t = centre, as
+in :mod:`lnsurf_cad.ln.macro`; its cross-boundary ribbon along the outer edge is
+d(u) = Σ_{i+j=3} (b_{i,j,1} − b_{i+1,j,0}) B³_{ij}(u), the derivative towards the centre):
+
+1. C¹ at each mesh vertex v (the CT condition with the centroid, barycentric (−1, −1, 3)):
+   the first inner-edge point is b = (v + q_a + q_b)/3, q_a, q_b the quartic edge points
+   next to v.  This fixes the ribbon's end coefficients d₀ and d₃.
+2. The ribbon's middle coefficients d₁, d₂ (the twists) are the least-norm change of the
+   linear interpolation (2d₀ + d₃)/3, (d₀ + 2d₃)/3 that makes d(u)·n(u) ≡ 0 (3 conditions
+   for a linear field, 5 for a cubic one; the end conditions hold by step 1).
+3. C¹ across the inner edge between sub-patches l and l+1,
+   b^(l)_{1,j,k} = −b^(l+1)_{j+1,0,k} − b^(l+1)_{j,1,k} + 3 b^(l+1)_{j,0,k+1} (j + k = 3):
+   (j, k) = (2, 1) gives the second inner-edge point, (1, 2) the interior points b_{112}
+   from the third inner-edge points, (0, 3) the centre as the mean of those.
+4. The three third inner-edge points (9 scalars) minimise the fairness functional (33).
+   All of steps 3–4 is affine with constant matrices, the same for every element.
+
+The element interpolates the vertices with their normals and is G¹ everywhere; it is not
+an LN element, so its offset is not rational (``lnsurf_cad.ln.offset_approx``).  Its
+regularity is certified like the LN elements', with J = (x₁ × x₂)·N where N is a linear
+reference field (the sub-patch's corner normals): J > 0 everywhere proves the patch
+regular and oriented like the data.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+
+from ..bernstein import derivative_matrices, idx
+from . import regularity as rg
+from .macro import N_FIX, N_UNK, point_slot, tables
+
+_B3 = np.array([1.0, 3.0, 3.0, 1.0])
+_B6 = np.array([1.0, 6.0, 15.0, 20.0, 15.0, 6.0, 1.0])
+
+
+def _fix(l: int, i: int, j: int) -> int:
+    """Fixed slot of b^(l)_{i,j,0} (outer edge of sub-patch l)."""
+    kind, s = point_slot(l, i, j, 0)
+    assert kind == "f"
+    return s
+
+
+def _unk(l: int, i: int, j: int, k: int) -> int:
+    kind, s = point_slot(l, i, j, k)
+    assert kind == "u"
+    return s
+
+
+@cache
+def _fairness_matrices():
+    """H (19, 19) and Hf (19, 15): fairness (33) = Σ |S₂ P|² in the unknown slots."""
+    tb = tables()
+    D4 = derivative_matrices(4)
+    D3 = derivative_matrices(3)
+    H = np.zeros((N_UNK, N_UNK))
+    Hf = np.zeros((N_UNK, N_FIX))
+    for l in range(3):
+        for d in range(3):
+            S2 = D3[d] @ D4[d]
+            Au, Af = S2 @ tb.Mu[l], S2 @ tb.Mf[l]
+            H += Au.T @ Au
+            Hf += Au.T @ Af
+    return H, Hf
+
+
+@cache
+def _affine_map():
+    """Unknowns U (19 slots) = K0 @ [W (19 slots, partially filled), F (3)] ...
+
+    Returns (Lw, Lf): U = Lw @ W + Lf @ F where W holds the already known slots (first
+    inner-edge points, twists, second inner-edge points) and F the three free third
+    inner-edge points; the other slots (interior b_112, centre) follow from the C¹
+    conditions (1, 2) and (0, 3).
+    """
+    Lw = np.eye(N_UNK)
+    Lf = np.zeros((N_UNK, 3))
+    for l in range(3):
+        s3 = _unk(l, 0, 1, 3)  # third inner-edge point of the r=0 edge of patch l
+        Lw[s3, s3] = 0.0
+        Lf[s3, l] = 1.0
+    # interior b_112: x_l = (s_l - s_{l+1} + s_{l+2}) / 2, s_l = 3 F_l - b^(l)_022
+    for l in range(3):
+        x = _unk(l, 1, 1, 2)
+        Lw[x, x] = 0.0
+        for m, sign in ((l, 1.0), ((l + 1) % 3, -1.0), ((l + 2) % 3, 1.0)):
+            Lf[x, m] += 1.5 * sign
+            Lw[x, _unk(m, 0, 2, 2)] += -0.5 * sign
+    c = _unk(0, 0, 0, 4)
+    Lw[c, c] = 0.0
+    Lf[c, :] = 1.0 / 3.0
+    return Lw, Lf
+
+
+def _ribbon_twists(d0, d3, n):
+    """Middle ribbon coefficients d₁, d₂ (least-norm change of the linear interpolation)
+    with d(u)·n(u) ≡ 0.
+
+    Args:
+        d0, d3: (P, 3) end coefficients; n: (P, 4, 3) the edge normal field as a cubic.
+
+    Returns:
+        (P, 2, 3) d₁, d₂ and (P,) the residual of the conditions relative to |d|·|n|.
+    """
+    P = len(d0)
+    A = np.zeros((P, 5, 6))
+    b = np.zeros((P, 5))
+    d = [d0, None, None, d3]
+    for k in range(1, 6):
+        for i in range(4):
+            j = k - i
+            if not 0 <= j <= 3:
+                continue
+            c = _B3[i] * _B3[j] / _B6[k]
+            if i in (1, 2):
+                A[:, k - 1, 3 * (i - 1) : 3 * i] += c * n[:, j]
+            else:
+                b[:, k - 1] -= c * np.einsum("pd,pd->p", d[i], n[:, j])
+    x0 = np.concatenate([(2 * d0 + d3) / 3, (d0 + 2 * d3) / 3], axis=1)
+    scale = np.linalg.norm(n, axis=2).max(axis=1)[:, None]
+    As = A / np.maximum(scale, 1e-300)[:, :, None]
+    bs = b / np.maximum(scale, 1e-300)
+    r = np.einsum("pki,pi->pk", As, x0) - bs
+    x = x0 - np.einsum("pik,pk->pi", np.linalg.pinv(As, rcond=1e-10), r)
+    res = np.abs(np.einsum("pki,pi->pk", As, x) - bs).max(axis=1)
+    size = np.linalg.norm(np.concatenate([d0, d3], axis=1), axis=1)
+    return x.reshape(P, 2, 3), res / np.maximum(size, 1e-300)
+
+
+def build_fallback(fixed: np.ndarray, edge_normals: np.ndarray, corner_normals: np.ndarray):
+    """Fallback elements for a batch of triangles.
+
+    Args:
+        fixed: (T, 15, 3) outer boundary control points (:func:`macro.outer_fixed_points`
+            layout: fixed slot 5·l + j holds b^(l)_{4-j,j,0}).
+        edge_normals: (T, 3, 4, 3) the shared normal field along the outer edge of each
+            sub-patch, as a cubic in the edge parameter running from the sub-patch's
+            r-vertex to its s-vertex.
+        corner_normals: (T, 3, 3) the normals at the element's corners (orientation of
+            the reference field of the certificate).
+
+    Returns:
+        patches (T, 3, 15, 3), reference normals (T, 3, 3, 3) of each sub-patch (corner
+        r, corner s, centre), and the (T,) relative residual of the G¹ conditions.
+    """
+    T = len(fixed)
+    tb = tables()
+    W = np.zeros((T, N_UNK, 3))
+    # 1. first inner-edge points: b^(l)_{0,3,1} at the s-vertex of patch l
+    for l in range(3):
+        v = fixed[:, _fix(l, 0, 4)]
+        qa = fixed[:, _fix(l, 1, 3)]
+        qb = fixed[:, _fix((l + 1) % 3, 3, 1)]
+        W[:, _unk(l, 0, 3, 1)] = (v + qa + qb) / 3.0
+    # 2. ribbons of the outer edges -> twists b_211, b_121
+    resid = np.zeros(T)
+    for l in range(3):
+        b301 = W[:, _unk((l - 1) % 3, 0, 3, 1)]  # = b^(l)_{3,0,1}
+        d0 = b301 - fixed[:, _fix(l, 4, 0)]
+        d3 = W[:, _unk(l, 0, 3, 1)] - fixed[:, _fix(l, 1, 3)]
+        tw, res = _ribbon_twists(d0, d3, edge_normals[:, l])
+        W[:, _unk(l, 2, 1, 1)] = fixed[:, _fix(l, 3, 1)] + tw[:, 0]
+        W[:, _unk(l, 1, 2, 1)] = fixed[:, _fix(l, 2, 2)] + tw[:, 1]
+        resid = np.maximum(resid, res)
+    # 3. C¹ (2, 1): second inner-edge points b^(l)_{0,2,2}
+    for l in range(3):
+        W[:, _unk(l, 0, 2, 2)] = (
+            W[:, _unk(l, 1, 2, 1)] + W[:, _unk(l, 0, 3, 1)] + W[:, _unk((l + 1) % 3, 2, 1, 1)]
+        ) / 3.0
+    # 4. the rest is affine in the three free points F; F minimises the fairness (33)
+    Lw, Lf = _affine_map()
+    H, Hf = _fairness_matrices()
+    U0 = np.einsum("ij,tjd->tid", Lw, W)
+    A = Lf.T @ H @ Lf  # (3, 3), constant
+    g = np.einsum("ij,tjd->tid", Lf.T @ H, U0) + np.einsum("ij,tjd->tid", Lf.T @ Hf, fixed)
+    F = -np.einsum("ij,tjd->tid", np.linalg.inv(A), g)
+    U = U0 + np.einsum("ij,tjd->tid", Lf, F)
+    patches = np.concatenate([U, fixed], axis=1)[:, tb.gather]  # (T, 3, 15, 3)
+    ref = reference_normals(patches, corner_normals)
+    return patches, ref, resid
+
+
+def reference_normals(patches: np.ndarray, corner_normals: np.ndarray) -> np.ndarray:
+    """(T, 3, 3, 3): per sub-patch the reference normals (corner r, corner s, centre) of
+    the linear field used by the certificate; the centre normal is the patches' own
+    normal there, oriented like the mean corner normal."""
+    c = idx(4, 0, 0, 4)
+    Z = patches[:, 0, c]
+    e0 = patches[:, 0, idx(4, 0, 1, 3)] - Z
+    e1 = patches[:, 1, idx(4, 0, 1, 3)] - Z
+    nz = np.cross(e0, e1)
+    mean = corner_normals.sum(axis=1)
+    nz *= np.sign(np.einsum("td,td->t", nz, mean))[:, None]
+    nz /= np.maximum(np.linalg.norm(nz, axis=1, keepdims=True), 1e-300)
+    cn = corner_normals / np.linalg.norm(corner_normals, axis=2, keepdims=True)
+    order = np.array([[1, 2], [2, 0], [0, 1]])
+    ref = np.empty(patches.shape[:2] + (3, 3))
+    ref[:, :, 0] = cn[:, order[:, 0]]
+    ref[:, :, 1] = cn[:, order[:, 1]]
+    ref[:, :, 2] = nz[:, None]
+    return ref
+
+
+def certify_fallback(patches: np.ndarray, ref: np.ndarray):
+    """Bernstein certificate of J = (x₁ × x₂)·N_ref: (T, 3) sub-patch status and min J."""
+    J = rg.jacobian_coefficients(patches, ref).reshape(-1, 36)
+    finite = np.isfinite(J).all(axis=1)
+    scale = np.abs(np.nan_to_num(J)).max(axis=1)
+    scale = np.maximum(scale, 1e-300)
+    status = np.full(len(J), rg.FOLDED)
+    jmin = np.full(len(J), -np.inf)
+    if finite.any():
+        status[finite], jmin[finite] = rg.certify(J[finite], scale[finite])
+    T = len(patches)
+    return status.reshape(T, 3), jmin.reshape(T, 3)

@@ -1,0 +1,521 @@
+"""Cleaning a mesh as read: what can be repaired is repaired and reported, never silently.
+
+:func:`clean_mesh` turns the meshes that real files hold (scans, MeshLab/Blender exports,
+tessellated CAD parts) into the input of the LN construction.  It is a short sequence of
+stages over one :class:`_Cleaning` state:
+
+1. :func:`_check` -- what cannot be repaired is an error with one line naming it: empty
+   mesh, non-finite coordinates or normals, zero normals, indices out of range;
+2. :func:`_merge_positions` -- vertices closer than ``MERGE_TOL`` × model size are one
+   vertex (texture seams split them in OBJ files, CAD exporters write one copy per
+   face); the normals they carried stay with the face corners, so a vertex whose
+   copies had different normals becomes a crease vertex;
+3. :func:`_drop_faces` -- faces whose corners merged, faces of zero area and duplicate
+   faces (the same three vertices, in either orientation) are removed;
+4. :func:`_sheets` -- edges with three or more faces are cut, and every vertex is split
+   into one copy per fan of faces still connected around it: non-manifold edges and
+   vertices become manifold sheets that touch;
+5. :func:`_orient` -- faces are oriented consistently per component, then to agree with
+   the given normals (or outward, for closed components with estimated normals);
+6. :func:`_creases` -- the corners around a vertex are grouped into *wedges*: corners
+   joined across an edge where the two faces have the same normal at that vertex (given
+   per-corner normals), or where the dihedral angle is below ``crease_angle``
+   (estimated normals).  A vertex with several wedges is a crease vertex; an edge whose
+   faces are in different wedges at either end is a crease edge.  Estimated normals are
+   computed per wedge (angle-weighted; smooth vertices refined by the quadric fit of
+   :mod:`.normals`);
+7. :func:`_check_normals` -- a normal more than 90° from every face of its wedge is an
+   error (the data contradict the faces);
+8. :func:`_drop_unused` -- vertices used by no face are removed.
+
+The result is a :class:`~lnsurf_cad.mesh.Mesh` with ``corner_normals`` (one unit normal
+per face corner) and ``cleaned=True``; each repair adds a note.  ``strict=True`` keeps
+the refusals of :func:`~lnsurf_cad.mesh.validate_mesh` instead (``--strict-input``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .messages import _count, _err, _fmt_vec
+from .model import Mesh
+from .normals import NOTE_ESTIMATED, angle_weighted_normals, estimate_normals
+from .tolerances import AREA_TOL, NORMAL_TOL, ZERO_NORMAL
+from .topology import _interior_pairs, _relative_orientation, mesh_edges
+from .vectors import _cross, _norm, _unit
+
+#: Vertices closer than this × the bounding-box diagonal are merged into one.
+MERGE_TOL = 1e-9
+#: Default crease angle (degrees) for meshes without normals: a dihedral angle above it
+#: is a crease.  60° keeps coarse tessellations of round parts smooth (8 facets per
+#: circle meet at 45°) and cuts the right angles of machined parts.
+CREASE_ANGLE = 60.0
+#: Given normals of one vertex that differ by less than this (degrees) are one normal
+#: (their mean): such a "crease" is below the accuracy of the data (G¹ joints of CAD
+#: faces differ by 0.01–0.5° in their tessellations), and its curve direction
+#: m_A × m_B would be noise.  The change of the normals is reported.
+SMOOTH_ANGLE = 1.0
+
+
+@dataclass
+class _Cleaning:
+    """Working arrays of the cleaning stages (faces and corners are edited in place)."""
+
+    source: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    corner_normals: np.ndarray | None  # None: estimated later
+    face_lines: np.ndarray | None
+    vertex_lines: np.ndarray | None
+    normal_lines: np.ndarray | None
+    notes: list[str] = field(default_factory=list)
+    diag: float = 0.0
+    wedge: np.ndarray | None = None  # (F, 3) wedge index of every corner
+    n_wedges: int = 0
+    unused_before: int = 0  # vertices used by no face in the input
+
+    def where_face(self, f: int) -> str:
+        ln = 0 if self.face_lines is None else int(self.face_lines[f])
+        return f"face {f} (line {ln})" if ln > 0 else f"face {f}"
+
+    def where_vertex(self, v: int) -> str:
+        ln = 0 if self.vertex_lines is None else int(self.vertex_lines[v])
+        return f"vertex {v} (line {ln})" if ln > 0 else f"vertex {v}"
+
+    def keep_faces(self, keep: np.ndarray) -> None:
+        self.faces = self.faces[keep]
+        if self.corner_normals is not None:
+            self.corner_normals = self.corner_normals[keep]
+        if self.face_lines is not None:
+            self.face_lines = self.face_lines[keep]
+
+
+def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool = False,
+               smooth_angle: float = SMOOTH_ANGLE) -> Mesh:
+    """Repair a mesh for the LN construction and report every change in its notes.
+
+    Args:
+        mesh: a mesh as read (:func:`lnsurf_cad.mesh.read_mesh` with ``validate=False``)
+            or built from arrays; vertices at one position with different normals are
+            allowed (split normals at creases).
+        crease_angle: for estimated normals, the dihedral angle (degrees) above which an
+            edge is a crease.
+        smooth_angle: given normals of one vertex closer than this (degrees) are joined
+            into one (their mean; the change is reported).
+        strict: refuse instead of repairing (:func:`~lnsurf_cad.mesh.validate_mesh`).
+
+    Returns:
+        The cleaned :class:`Mesh` (``cleaned=True``, ``corner_normals`` set).
+
+    Raises:
+        InputError: one line naming what cannot be repaired and where.
+    """
+    if mesh.cleaned:
+        return mesh
+    if strict:
+        from .validate import validate_mesh
+
+        return validate_mesh(mesh)
+    st = _Cleaning(
+        source=mesh.source,
+        vertices=mesh.vertices,
+        faces=mesh.faces.copy(),
+        corner_normals=None if mesh.normals_estimated else mesh.face_corner_normals().copy(),
+        face_lines=mesh.face_lines,
+        vertex_lines=mesh.vertex_lines,
+        normal_lines=mesh.normal_lines,
+        notes=[n for n in mesh.notes if n != NOTE_ESTIMATED],
+    )
+    _check(st, mesh)
+    _merge_positions(st)
+    _drop_faces(st)
+    _sheets(st)
+    _orient(st, estimated=mesh.normals_estimated)
+    _creases(st, estimated=mesh.normals_estimated, crease_angle=crease_angle,
+             smooth_angle=smooth_angle)
+    _check_normals(st)
+    _drop_unused(st)
+    normals = np.zeros_like(st.vertices)
+    normals[st.faces.ravel()] = st.corner_normals.reshape(-1, 3)  # one of the vertex's normals
+    quads_kept = mesh.quads is not None and len(st.faces) == mesh.n_faces and not any(
+        "removed" in n or "split" in n or "merged" in n for n in st.notes)
+    return Mesh(
+        vertices=st.vertices,
+        normals=normals,
+        faces=st.faces,
+        normals_estimated=mesh.normals_estimated,
+        split_quads=mesh.split_quads,
+        quads=mesh.quads if quads_kept else None,
+        face_quads=mesh.face_quads if quads_kept else None,
+        source=mesh.source,
+        notes=tuple(st.notes),
+        face_lines=st.face_lines,
+        vertex_lines=st.vertex_lines,
+        normal_lines=st.normal_lines,
+        corner_normals=st.corner_normals,
+        cleaned=True,
+    )
+
+
+# ---------------------------------------------------------------- stages
+
+
+def _check(st: _Cleaning, mesh: Mesh) -> None:
+    """Errors that no repair can fix."""
+    V, F = len(st.vertices), len(st.faces)
+    if V == 0:
+        raise _err(st.source, "mesh is empty: no vertices")
+    if F == 0:
+        raise _err(st.source, "mesh is empty: no faces")
+    bad = (st.faces < 0) | (st.faces >= V)
+    if bad.any():
+        f = int(np.argmax(bad.any(axis=1)))
+        k = int(np.argmax(bad[f]))
+        raise _err(st.source, f"{st.where_face(f)}: vertex index {int(st.faces[f, k])} out of "
+                   f"range (mesh has {V} vertices)")
+    used = np.bincount(st.faces.ravel(), minlength=V) > 0
+    bad = used & ~np.isfinite(st.vertices).all(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise _err(st.source, f"{st.where_vertex(i)}: coordinate is not finite "
+                   f"{_fmt_vec(st.vertices[i])}")
+    st.unused_before = int(V - used.sum())
+    uv = st.vertices[used]
+    st.diag = float(np.linalg.norm(uv.max(axis=0) - uv.min(axis=0)))
+    if st.corner_normals is None:
+        return
+    cn = st.corner_normals
+    fin = np.isfinite(cn).all(axis=2)
+    with np.errstate(invalid="ignore", over="ignore"):
+        length = np.where(fin, np.linalg.norm(np.where(fin[..., None], cn, 0.0), axis=2), 0.0)
+    for bad, what in ((~fin, "normal is not finite"), (length < ZERO_NORMAL, "zero-length normal")):
+        if bad.any():
+            f, k = (int(x) for x in np.argwhere(bad)[0])
+            v = int(st.faces[f, k])
+            raise _err(st.source, f"{st.where_vertex(v)}: {what} {_fmt_vec(cn[f, k])}")
+    off = np.abs(length - 1.0) > 1e-6
+    if off.any():
+        n = len(np.unique(st.faces[off]))
+        st.notes.append(f"{_count(n, 'normal')} not of unit length, normalised")
+    exact = np.abs(length - 1.0) <= 4 * np.finfo(float).eps  # keep exact input bit-exact
+    st.corner_normals = np.where(exact[..., None], cn, cn / np.maximum(length, 1e-300)[..., None])
+
+
+def _merge_positions(st: _Cleaning) -> None:
+    """Merge vertices closer than MERGE_TOL × size (connected components of close pairs);
+    the first vertex of each group keeps its place."""
+    V = len(st.vertices)
+    used = np.bincount(st.faces.ravel(), minlength=V) > 0
+    tol = MERGE_TOL * max(st.diag, 1e-300)
+    try:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+    except ImportError:  # pragma: no cover - scipy is a dependency; exact merge without it
+        _, first, inv = np.unique(st.vertices + 0.0, axis=0, return_index=True,
+                                  return_inverse=True)
+        rep = first[inv.reshape(-1)]
+    else:
+        idx = np.nonzero(used)[0]
+        pairs = cKDTree(st.vertices[idx]).query_pairs(tol, output_type="ndarray")
+        if len(pairs) == 0:
+            return
+        g = coo_matrix((np.ones(len(pairs)), (idx[pairs[:, 0]], idx[pairs[:, 1]])), shape=(V, V))
+        _, label = connected_components(g, directed=False)
+        first = np.full(label.max() + 1, V)
+        np.minimum.at(first, label, np.arange(V))
+        rep = first[label]
+    merged = int(np.count_nonzero(used & (rep != np.arange(V))))
+    if merged == 0:
+        return
+    st.faces = rep[st.faces]
+    st.notes.append(f"{_count(merged, 'coincident vertex', 'coincident vertices')} merged")
+
+
+def _drop_faces(st: _Cleaning) -> None:
+    """Remove collapsed, zero-area and duplicate faces."""
+    f = st.faces
+    collapsed = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
+    p = st.vertices[f]
+    area = 0.5 * _norm(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    flat = ~collapsed & (area <= AREA_TOL * st.diag * st.diag)
+    srt = np.sort(f, axis=1)
+    _, first = np.unique(srt, axis=0, return_index=True)
+    dup = np.ones(len(f), dtype=bool)
+    dup[first] = False
+    dup &= ~collapsed & ~flat
+    for mask, one, many in (
+        (collapsed, "degenerate face (its corners coincide)",
+         "degenerate faces (their corners coincide)"),
+        (flat, "zero-area face", "zero-area faces"),
+        (dup, "duplicate face", "duplicate faces"),
+    ):
+        n = int(mask.sum())
+        if n:
+            st.notes.append(f"{n} {one if n == 1 else many} removed")
+    drop = collapsed | flat | dup
+    if drop.all():
+        raise _err(st.source, "mesh is empty: every face is degenerate")
+    if drop.any():
+        st.keep_faces(~drop)
+
+
+def _corner_graph(faces, join):
+    """Corners (F·3 nodes, corner (f, k) = 3f + k) joined across interior edges.
+
+    Args:
+        faces: (F, 3) triangles.
+        join: callable(f1, k1, f2, k2) -> bool mask, whether the corners of two faces
+            at a shared vertex are joined (both faces on the same manifold edge).
+
+    Returns:
+        (labels (F·3,), count) connected components.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges, face_edges, forward, counts = mesh_edges(faces)
+    e2, g1, g2, _same = _interior_pairs(face_edges, forward, counts)
+    rows, cols = [], []
+    for end in (0, 1):
+        v = edges[e2, end]
+        k1 = np.argmax(faces[g1] == v[:, None], axis=1)
+        k2 = np.argmax(faces[g2] == v[:, None], axis=1)
+        ok = join(g1, k1, g2, k2)
+        rows.append(3 * g1[ok] + k1[ok])
+        cols.append(3 * g2[ok] + k2[ok])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    n = 3 * len(faces)
+    g = coo_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
+    return connected_components(g, directed=False)[::-1]
+
+
+def _sheets(st: _Cleaning) -> None:
+    """Cut edges with 3+ faces; split every vertex into one copy per fan of faces joined
+    around it through manifold edges (non-manifold edges and vertices -> sheets)."""
+    _, _, _, counts = mesh_edges(st.faces)
+    n_nm = int(np.count_nonzero(counts > 2))
+    labels, _n = _corner_graph(st.faces, lambda *a: np.ones(len(a[0]), dtype=bool))
+    corner_v = st.faces.ravel()
+    # one copy per (vertex, fan); the fan with the lowest corner keeps the vertex index
+    key = labels
+    uniq, first_corner, inv = np.unique(key, return_index=True, return_inverse=True)
+    fan_v = corner_v[first_corner]
+    order = np.lexsort((first_corner, fan_v))
+    lead = np.zeros(len(uniq), dtype=bool)
+    lead[order[np.r_[True, fan_v[order][1:] != fan_v[order][:-1]]]] = True
+    if lead.all():
+        if n_nm:  # pragma: no cover - a cut edge always splits a vertex
+            st.notes.append(f"{_count(n_nm, 'non-manifold edge')} split into manifold sheets")
+        return
+    extra = np.nonzero(~lead)[0]
+    extra = extra[np.argsort(first_corner[extra], kind="stable")]
+    V = len(st.vertices)
+    new_v = fan_v.copy()
+    new_v[extra] = V + np.arange(len(extra))
+    src = fan_v[extra]
+    st.vertices = np.concatenate([st.vertices, st.vertices[src]])
+    if st.vertex_lines is not None:
+        st.vertex_lines = np.concatenate([st.vertex_lines, st.vertex_lines[src]])
+    if st.normal_lines is not None:
+        st.normal_lines = np.concatenate([st.normal_lines, st.normal_lines[src]])
+    st.faces = new_v[inv.reshape(-1)].reshape(-1, 3)
+    what = []
+    if n_nm:
+        what.append(_count(n_nm, "non-manifold edge"))
+    n_v = len(np.unique(src))
+    st.notes.append(
+        f"{' and '.join(what + [_count(n_v, 'non-manifold vertex', 'non-manifold vertices')])}"
+        f" split into manifold sheets ({_count(len(extra), 'vertex copy', 'vertex copies')})"
+    )
+
+
+def _orient(st: _Cleaning, estimated: bool) -> None:
+    """Consistent orientation per component, then agreeing with the normals."""
+    faces = st.faces
+    F = len(faces)
+    edges, face_edges, forward, counts = mesh_edges(faces)
+    e2, g1, g2, same = _interior_pairs(face_edges, forward, counts)
+    flip, root, bad_pair = _relative_orientation(F, g1, g2, same)
+    if bad_pair >= 0:
+        a, b = (int(x) for x in edges[e2[bad_pair]])
+        raise _err(
+            st.source,
+            f"mesh is not orientable (Möbius-like): {st.where_face(int(g1[bad_pair]))} and "
+            f"{st.where_face(int(g2[bad_pair]))} cannot be oriented consistently across "
+            f"edge ({a}, {b})",
+        )
+    sign = np.where(flip, -1.0, 1.0)
+    p = st.vertices[faces]
+    cross = _cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    if estimated:
+        vol = sign * np.einsum("ij,ij->i", p[:, 0], _cross(p[:, 1], p[:, 2]))
+        open_face = (counts[face_edges] != 2).any(axis=1)
+        n_open = np.bincount(root, weights=open_face, minlength=F)
+        vol_c = np.bincount(root, weights=vol, minlength=F)
+        comp_flip = (n_open == 0) & (vol_c < 0)
+    else:
+        score = sign * np.einsum("ij,ij->i", cross, st.corner_normals.sum(axis=1))
+        pos = np.bincount(root, weights=score > 0, minlength=F)
+        neg = np.bincount(root, weights=score < 0, minlength=F)
+        comp_flip = neg > pos
+    final = flip ^ comp_flip[root]
+    if final.any():
+        st.faces = faces.copy()
+        st.faces[final] = faces[final][:, [0, 2, 1]]
+        if st.corner_normals is not None:
+            st.corner_normals = st.corner_normals.copy()
+            st.corner_normals[final] = st.corner_normals[final][:, [0, 2, 1]]
+        st.notes.append(f"{_count(int(final.sum()), 'face')} re-oriented consistently")
+
+
+def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: float) -> None:
+    """Wedges (corners of one vertex on one smooth side) and their normals."""
+    faces = st.faces
+    p = st.vertices[faces]
+    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    if estimated:
+        cos_max = np.cos(np.radians(crease_angle))
+
+        def join(f1, k1, f2, k2):
+            return np.einsum("ij,ij->i", fn[f1], fn[f2]) >= cos_max
+    else:
+        cn = st.corner_normals
+        chord_max = max(2 * np.sin(np.radians(smooth_angle) / 2), NORMAL_TOL)
+
+        def join(f1, k1, f2, k2):
+            return _norm(cn[f1, k1] - cn[f2, k2]) <= chord_max
+
+    labels, n = _corner_graph(faces, join)
+    _, wedge = np.unique(labels, return_inverse=True)
+    st.wedge = wedge.reshape(-1, 3)
+    st.n_wedges = int(wedge.max()) + 1
+    if estimated:
+        st.corner_normals = _wedge_normals(st, fn)
+    else:
+        _join_close_normals(st)
+    V = len(st.vertices)
+    w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
+    w_vertex[st.wedge.ravel()] = faces.ravel()
+    per_vertex = np.bincount(w_vertex, minlength=V)
+    n_crease_v = int(np.count_nonzero(per_vertex > 1))
+    if n_crease_v:
+        n_e = int(crease_edge_mask(faces, st.wedge).sum())
+        how = (f"dihedral angle above {crease_angle:g}°" if estimated
+               else "different normals on the two sides")
+        st.notes.append(f"creases: {_count(n_e, 'edge')}, {_count(n_crease_v, 'vertex')} with "
+                        f"several normals ({how}); each side keeps its own normal")
+
+
+def _join_close_normals(st: _Cleaning) -> None:
+    """Corners of one wedge whose given normals differ (by less than the smooth angle)
+    get their mean; the largest change is reported."""
+    cn = st.corner_normals
+    acc = np.zeros((st.n_wedges, 3))
+    np.add.at(acc, st.wedge.ravel(), cn.reshape(-1, 3))
+    mean = _unit(acc)[st.wedge]
+    change = _norm(mean - cn)
+    moved = change > NORMAL_TOL
+    if not moved.any():
+        return
+    st.corner_normals = np.where(moved[..., None], mean, cn)
+    n_v = len(np.unique(st.faces[moved]))
+    deg = np.degrees(2 * np.arcsin(np.clip(change.max() / 2, 0, 1)))
+    st.notes.append(f"normals changed: {_count(n_v, 'vertex')} whose normals differ by less "
+                    f"than the smooth angle got their mean (max change {deg:.3g}°)")
+
+
+def crease_edge_mask(faces: np.ndarray, wedge: np.ndarray) -> np.ndarray:
+    """(E,) bool over :func:`mesh_edges` edges: interior edges whose two faces are in
+    different wedges at either end (a crease)."""
+    edges, face_edges, forward, counts = mesh_edges(faces)
+    e2, g1, g2, _ = _interior_pairs(face_edges, forward, counts)
+    out = np.zeros(len(edges), dtype=bool)
+    for end in (0, 1):
+        v = edges[e2, end]
+        k1 = np.argmax(faces[g1] == v[:, None], axis=1)
+        k2 = np.argmax(faces[g2] == v[:, None], axis=1)
+        out[e2] |= wedge[g1, k1] != wedge[g2, k2]
+    return out
+
+
+def _wedge_normals(st: _Cleaning, fn: np.ndarray) -> np.ndarray:
+    """Estimated corner normals: angle-weighted per wedge; vertices with one wedge get
+    the quadric-refined estimate of :func:`estimate_normals`."""
+    faces = st.faces
+    p = st.vertices[faces]
+    acc = np.zeros((st.n_wedges, 3))
+    for k in range(3):
+        a = p[:, (k + 1) % 3] - p[:, k]
+        b = p[:, (k + 2) % 3] - p[:, k]
+        ang = np.arctan2(_norm(_cross(a, b)), np.einsum("ij,ij->i", a, b))
+        np.add.at(acc, st.wedge[:, k], fn * ang[:, None])
+    wn = _unit(acc)
+    V = len(st.vertices)
+    w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
+    w_vertex[st.wedge.ravel()] = faces.ravel()
+    smooth_v = np.bincount(w_vertex, minlength=V) == 1
+    if smooth_v.any():
+        refined = estimate_normals(st.vertices, faces)
+        sel = smooth_v[w_vertex]
+        good = sel & (_norm(refined[w_vertex]) > 0)
+        wn[good] = refined[w_vertex[good]]
+    bad = _norm(wn) == 0
+    if bad.any():
+        w = int(np.argmax(bad))
+        raise _err(st.source, f"{st.where_vertex(int(w_vertex[w]))}: estimated normal is zero "
+                   "(its faces cancel out)")
+    st.notes.append(NOTE_ESTIMATED)
+    return wn[st.wedge]
+
+
+def _check_normals(st: _Cleaning) -> None:
+    """Every wedge normal within 90° of at least one of its faces."""
+    faces = st.faces
+    p = st.vertices[faces]
+    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    dots = np.einsum("fkd,fd->fk", st.corner_normals, fn)
+    ok = np.bincount(st.wedge.ravel(), weights=(dots >= 0).ravel(), minlength=st.n_wedges)
+    bad = ok == 0
+    if bad.any():
+        w = int(np.argmax(bad))
+        f, k = (int(x) for x in np.argwhere(st.wedge == w)[0])
+        v = int(faces[f, k])
+        nf = int(np.count_nonzero(st.wedge == w))
+        raise _err(
+            st.source,
+            f"{st.where_vertex(v)}: normal {_fmt_vec(st.corner_normals[f, k])} points against "
+            f"all {nf} adjacent faces (more than 90° from every face normal)",
+        )
+
+
+def _drop_unused(st: _Cleaning) -> None:
+    V = len(st.vertices)
+    used = np.bincount(st.faces.ravel(), minlength=V) > 0
+    if used.all():
+        return
+    new = np.cumsum(used) - 1
+    st.faces = new[st.faces]
+    st.vertices = st.vertices[used]
+    if st.vertex_lines is not None:
+        st.vertex_lines = st.vertex_lines[used]
+    if st.normal_lines is not None:
+        st.normal_lines = st.normal_lines[used]
+    if st.unused_before:  # merged copies and vertices of removed faces go without a note
+        st.notes.append(f"{_count(st.unused_before, 'unused vertex', 'unused vertices')} "
+                        "removed")
+
+
+def wedges_of(mesh: Mesh) -> tuple[np.ndarray, int]:
+    """(F, 3) wedge of every corner of a cleaned mesh (corners of one vertex with the same
+    normal, joined across edges) and the number of wedges."""
+    cn = mesh.face_corner_normals()
+
+    def join(f1, k1, f2, k2):
+        return _norm(cn[f1, k1] - cn[f2, k2]) <= NORMAL_TOL
+
+    labels, _ = _corner_graph(mesh.faces, join)
+    _, wedge = np.unique(labels, return_inverse=True)
+    return wedge.reshape(-1, 3), int(wedge.max()) + 1
