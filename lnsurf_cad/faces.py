@@ -97,6 +97,9 @@ class ShellDescription:
         boundary_edges: (B,) edges used by a single face (free edges of an open shell),
             degenerate edges excluded.
         edge_degenerate: (E,) bool or None: edges collapsed to a point (see module doc).
+        edge_tolerance: (E,) or None: the distance within which the faces on an edge
+            follow its curve (approximate faces next to exact ones); 0 or None: they
+            share it exactly.
     """
 
     name: str
@@ -107,6 +110,7 @@ class ShellDescription:
     blocks: tuple[FaceBlock, ...]
     boundary_edges: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     edge_degenerate: np.ndarray | None = None
+    edge_tolerance: np.ndarray | None = None
 
     @property
     def n_faces(self) -> int:
@@ -123,3 +127,27 @@ class ShellDescription:
     def bbox_diagonal(self) -> float:
         v = self.vertices
         return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+
+    def face_components(self) -> tuple[np.ndarray, int]:
+        """(F,) connected piece of every face (faces joined through shared edges, in
+        block order) and the number of pieces.  An offset is several pieces where the
+        sides of a crease separate; each piece is one shell."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        rows, cols = [], []
+        start = 0
+        for b in self.blocks:
+            F, L = b.loop_edges.shape
+            rows.append(np.repeat(np.arange(start, start + F), L))
+            cols.append(b.loop_edges.ravel())
+            start += F
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        if self.edge_degenerate is not None:
+            keep = ~np.asarray(self.edge_degenerate, bool)[c]
+            r, c = r[keep], c[keep]
+        E = len(self.edge_vertices)
+        inc = coo_matrix((np.ones(len(r)), (r, c)), shape=(start, E)).tocsr()
+        adj = inc @ inc.T
+        n, label = connected_components(adj, directed=False)
+        return label, int(n)

@@ -323,6 +323,28 @@ def _refs(a: np.ndarray) -> np.ndarray:
     return _int_field(a)
 
 
+def _write_refs(f: _Out, refs: np.ndarray) -> None:
+    """Comma-separated #ids, ten per line."""
+    chunk = 10000
+    n = len(refs)
+    for lo in range(0, n, chunk):
+        part = refs[lo : lo + chunk]
+        last = lo + chunk >= n
+        seps = [b",\n" if i % 10 == 9 else b"," for i in range(len(part))]
+        seps[-1] = b"" if last else b",\n"
+        text = _seq(_refs(part)[None], [b"#"] * len(part), seps)
+        f.write(text[text != _PAD].tobytes())
+
+
+def _block_labels(loops, label):
+    """(loop data, piece label of its faces) per block."""
+    start = 0
+    for lp in loops:
+        n = len(lp[0])
+        yield lp, label[start : start + n]
+        start += n
+
+
 def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, int],
                 extra: StepFaces | None = None) -> None:
     name = _step_str(desc.name)
@@ -377,6 +399,8 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         blocks_ids.append(b)
     face_ids = np.concatenate([b["face"] + np.arange(blk.n_faces)
                                for b, blk in zip(blocks_ids, desc.blocks, strict=True)])
+    label, n_pieces = desc.face_components()
+    piece_shells = ids.take(n_pieces - 1) if n_pieces > 1 else None
     if extra is not None:  # faces from another writer: a second shell of this body
         x_shell = ids.take(1)
         x_first = ids.take(len(extra.entities))
@@ -385,6 +409,21 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
     size = desc.bbox_diagonal() if V else 1.0
     unc = _real_str([max(1e-7, 1e-7 * size)])[0]
     shell = "CLOSED_SHELL" if closed else "OPEN_SHELL"
+    if n_pieces > 1:  # one shell per connected piece; the first is #p+11, as for one
+        order = np.argsort(label, kind="stable")
+        face_ids = face_ids[order]
+        starts = np.searchsorted(label[order], np.arange(n_pieces + 1))
+        shell_refs = [p + 11] + [int(piece_shells + i) for i in range(n_pieces - 1)]
+        edge_piece = np.zeros(Ek, np.int64)
+        for (le, _, c, _), lab in _block_labels(loops, label):
+            m = np.arange(le.shape[1]) < c[:, None]
+            edge_piece[le[m]] = np.repeat(lab, c)
+        open_piece = np.bincount(edge_piece[uses != 2], minlength=n_pieces) > 0
+        piece_closed = (~open_piece).tolist()
+    else:
+        starts = np.array([0, len(face_ids)])
+        shell_refs = [p + 11]
+        piece_closed = [closed]
     head = [
         f"#{p}=PRODUCT('{name}','{name}','',(#{ctx_ids['product']}));",
         f"#{p + 1}=PRODUCT_DEFINITION_FORMATION('','',#{p});",
@@ -397,22 +436,18 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         f"#{p + 7}=CARTESIAN_POINT('',(0.,0.,0.));",
         f"#{p + 8}=DIRECTION('',(0.,0.,1.));",
         f"#{p + 9}=DIRECTION('',(1.,0.,0.));",
-        f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',(#{p + 11}"
+        f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',("
+        + ",".join(f"#{r}" for r in shell_refs)
         + ("" if extra is None else f",#{x_shell}") + "));",
     ]
-    f.write(("\n".join(head) + f"\n#{p + 11}={shell}('',(").encode("ascii"))
-    nf = len(face_ids)
-    chunk = 10000
-    for lo in range(0, nf, chunk):
-        part = face_ids[lo : lo + chunk]
-        last = lo + chunk >= nf
-        seps = [b",\n" if i % 10 == 9 else b"," for i in range(len(part))]
-        seps[-1] = b"" if last else b",\n"
-        text = _seq(_refs(part)[None], [b"#"] * len(part), seps)
-        f.write(text[text != _PAD].tobytes())
+    f.write(("\n".join(head) + "\n").encode("ascii"))
+    for i, ref in enumerate(shell_refs):
+        kind = "CLOSED_SHELL" if piece_closed[i] else "OPEN_SHELL"
+        f.write(f"#{ref}={kind}('',(".encode("ascii"))
+        _write_refs(f, face_ids[starts[i] : starts[i + 1]])
+        f.write(b"));\n")
     u = ctx_ids["units"]
     tail = [
-        "));",
         f"#{p + 12}=UNCERTAINTY_MEASURE_WITH_UNIT(LENGTH_MEASURE({unc}),#{u},"
         "'distance_accuracy_value','confusion accuracy');",
         f"#{p + 13}=( GEOMETRIC_REPRESENTATION_CONTEXT(3) "

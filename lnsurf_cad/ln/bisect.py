@@ -65,19 +65,36 @@ def bisect_elements(mesh, st, elements: np.ndarray):
     return _split_edges(mesh, st, np.array(chosen, dtype=np.int64))
 
 
+def _midpoints(st, split, n0, n1):
+    """New vertex of each split edge: the chord's midpoint moved by the curve's bulge
+    y(½) − chord midpoint, of which only the part across the surface is kept (along the
+    normal on a smooth edge, perpendicular to the chord on a crease).  The sideways part
+    is dropped: it is what makes a badly bent edge cross its neighbours, and a vertex
+    placed there would turn the new faces over."""
+    cub = st.cubics[split]
+    a, b = cub[:, 0], cub[:, 3]
+    c = 0.5 * (a + b)
+    bulge = (cub[:, 0] + 3 * cub[:, 1] + 3 * cub[:, 2] + cub[:, 3]) / 8 - c
+    crease = st.kind[split] == ek.CREASE
+    n = _unit(n0 + n1)
+    along_n = np.einsum("ed,ed->e", bulge, n)[:, None] * n
+    ch = _unit(b - a)
+    across = bulge - np.einsum("ed,ed->e", bulge, ch)[:, None] * ch
+    return c + np.where(crease[:, None], across, along_n)
+
+
 def _split_edges(mesh, st, split):
     """Split exactly the given edges (no face has two of them)."""
     faces, V, cn = st.faces, st.V, st.cn
     nV = len(V)
     mid_index = np.full(len(st.edges), -1)
     mid_index[split] = nV + np.arange(len(split))
-    cub = st.cubics[split]
-    mid = (cub[:, 0] + 3 * cub[:, 1] + 3 * cub[:, 2] + cub[:, 3]) / 8
     n0 = _field_at_half(st, split, 0)
-    n1 = np.zeros_like(n0)
+    n1 = n0.copy()
     has2 = st.ef[split, 1] >= 0
     if has2.any():
         n1[has2] = _field_at_half(st, split[has2], 1)
+    mid = _midpoints(st, split, n0, n1)
     touched = np.zeros(len(faces), dtype=bool)
     new_faces, new_cn = [], []
     for side, nm_all in ((0, n0), (1, n1)):

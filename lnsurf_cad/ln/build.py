@@ -38,7 +38,7 @@ from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
 from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
 from .bisect import bisect_elements
-from .fallback import build_fallback, certify_fallback
+from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
 from .flips import delaunay_flips
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
@@ -283,9 +283,19 @@ def _fallback_stage(st: _State, out: _Elements) -> dict:
         if len(tris) == 0:
             break
         fixed = element_fixed(st.cubics, st.face_edges[tris], st.forward[tris])
-        p, ref, _res = build_fallback(fixed, _side_fields(st, tris), st.cn[tris])
+        fields = _side_fields(st, tris)
+        W, _res = first_rows(fixed, fields)
+        p = complete(W, fixed)
+        ref = reference_normals(p, st.cn[tris])
         status_p, jmin = certify_fallback(p, ref)
         regular = (status_p == 0).all(axis=1)
+        if not regular.all():  # folded: better ribbons along their edges
+            bad = np.nonzero(~regular)[0]
+            if repair_ribbons(W, fixed, fields, st.cn[tris], bad):
+                p[bad] = complete(W[bad], fixed[bad])
+                ref[bad] = reference_normals(p[bad], st.cn[tris[bad]])
+                status_p[bad], jmin[bad] = certify_fallback(p[bad], ref[bad])
+                regular = (status_p == 0).all(axis=1)
         out.patches[tris], out.pn[tris], out.jmin[tris] = p, ref, jmin
         out.resid[tris] = np.inf
         out.status[tris] = np.where(regular, FALLBACK, np.where((status_p == 1).any(axis=1),

@@ -48,7 +48,7 @@ from functools import cache
 
 import numpy as np
 
-from ..bernstein import derivative_matrices, idx
+from ..bernstein import derivative_matrices, idx, tri_indices
 from . import regularity as rg
 from .macro import N_FIX, N_UNK, point_slot, tables
 
@@ -114,16 +114,9 @@ def _affine_map():
     return Lw, Lf
 
 
-def _ribbon_twists(d0, d3, n):
-    """Middle ribbon coefficients d₁, d₂ (least-norm change of the linear interpolation)
-    with d(u)·n(u) ≡ 0.
-
-    Args:
-        d0, d3: (P, 3) end coefficients; n: (P, 4, 3) the edge normal field as a cubic.
-
-    Returns:
-        (P, 2, 3) d₁, d₂ and (P,) the residual of the conditions relative to |d|·|n|.
-    """
+def _ribbon_system(d0, d3, n):
+    """The G¹ conditions d(u)·n(u) ≡ 0 on x = (d₁, d₂): rows k = 1..5 of the degree-6
+    product, A (P, 5, 6) x = b (P, 5), scaled by |n|."""
     P = len(d0)
     A = np.zeros((P, 5, 6))
     b = np.zeros((P, 5))
@@ -138,10 +131,23 @@ def _ribbon_twists(d0, d3, n):
                 A[:, k - 1, 3 * (i - 1) : 3 * i] += c * n[:, j]
             else:
                 b[:, k - 1] -= c * np.einsum("pd,pd->p", d[i], n[:, j])
-    x0 = np.concatenate([(2 * d0 + d3) / 3, (d0 + 2 * d3) / 3], axis=1)
     scale = np.linalg.norm(n, axis=2).max(axis=1)[:, None]
-    As = A / np.maximum(scale, 1e-300)[:, :, None]
-    bs = b / np.maximum(scale, 1e-300)
+    return A / np.maximum(scale, 1e-300)[:, :, None], b / np.maximum(scale, 1e-300)
+
+
+def _ribbon_twists(d0, d3, n):
+    """Middle ribbon coefficients d₁, d₂ (least-norm change of the linear interpolation)
+    with d(u)·n(u) ≡ 0.
+
+    Args:
+        d0, d3: (P, 3) end coefficients; n: (P, 4, 3) the edge normal field as a cubic.
+
+    Returns:
+        (P, 2, 3) d₁, d₂ and (P,) the residual of the conditions relative to |d|·|n|.
+    """
+    P = len(d0)
+    As, bs = _ribbon_system(d0, d3, n)
+    x0 = np.concatenate([(2 * d0 + d3) / 3, (d0 + 2 * d3) / 3], axis=1)
     r = np.einsum("pki,pi->pk", As, x0) - bs
     x = x0 - np.einsum("pik,pk->pi", np.linalg.pinv(As, rcond=1e-10), r)
     res = np.abs(np.einsum("pki,pi->pk", As, x) - bs).max(axis=1)
@@ -165,31 +171,58 @@ def build_fallback(fixed: np.ndarray, edge_normals: np.ndarray, corner_normals: 
         patches (T, 3, 15, 3), reference normals (T, 3, 3, 3) of each sub-patch (corner
         r, corner s, centre), and the (T,) relative residual of the G¹ conditions.
     """
+    W, resid = first_rows(fixed, edge_normals)
+    patches = complete(W, fixed)
+    return patches, reference_normals(patches, corner_normals), resid
+
+
+def first_rows(fixed: np.ndarray, edge_normals: np.ndarray):
+    """Steps 1–2: the unknown slots of the first inner rows (inner-edge points next to the
+    vertices and the twists), (T, 19, 3) with the other slots zero, and the residual."""
     T = len(fixed)
-    tb = tables()
     W = np.zeros((T, N_UNK, 3))
-    # 1. first inner-edge points: b^(l)_{0,3,1} at the s-vertex of patch l
     for l in range(3):
         v = fixed[:, _fix(l, 0, 4)]
         qa = fixed[:, _fix(l, 1, 3)]
         qb = fixed[:, _fix((l + 1) % 3, 3, 1)]
         W[:, _unk(l, 0, 3, 1)] = (v + qa + qb) / 3.0
-    # 2. ribbons of the outer edges -> twists b_211, b_121
     resid = np.zeros(T)
     for l in range(3):
-        b301 = W[:, _unk((l - 1) % 3, 0, 3, 1)]  # = b^(l)_{3,0,1}
-        d0 = b301 - fixed[:, _fix(l, 4, 0)]
-        d3 = W[:, _unk(l, 0, 3, 1)] - fixed[:, _fix(l, 1, 3)]
+        d0, d3 = ribbon_ends(W, fixed, l)
         tw, res = _ribbon_twists(d0, d3, edge_normals[:, l])
-        W[:, _unk(l, 2, 1, 1)] = fixed[:, _fix(l, 3, 1)] + tw[:, 0]
-        W[:, _unk(l, 1, 2, 1)] = fixed[:, _fix(l, 2, 2)] + tw[:, 1]
+        set_twists(W, fixed, l, tw)
         resid = np.maximum(resid, res)
-    # 3. C¹ (2, 1): second inner-edge points b^(l)_{0,2,2}
+    return W, resid
+
+
+def ribbon_ends(W, fixed, l):
+    """(d₀, d₃) of the ribbon of sub-patch l (fixed by the C¹ vertex condition)."""
+    b301 = W[:, _unk((l - 1) % 3, 0, 3, 1)]  # = b^(l)_{3,0,1}
+    d0 = b301 - fixed[:, _fix(l, 4, 0)]
+    d3 = W[:, _unk(l, 0, 3, 1)] - fixed[:, _fix(l, 1, 3)]
+    return d0, d3
+
+
+def set_twists(W, fixed, l, tw):
+    """Twists b_211, b_121 of sub-patch l from the ribbon coefficients d₁, d₂ (P, 2, 3)."""
+    W[:, _unk(l, 2, 1, 1)] = fixed[:, _fix(l, 3, 1)] + tw[:, 0]
+    W[:, _unk(l, 1, 2, 1)] = fixed[:, _fix(l, 2, 2)] + tw[:, 1]
+
+
+def twists(W, fixed, l):
+    """(P, 2, 3) ribbon coefficients d₁, d₂ of sub-patch l."""
+    return np.stack([W[:, _unk(l, 2, 1, 1)] - fixed[:, _fix(l, 3, 1)],
+                     W[:, _unk(l, 1, 2, 1)] - fixed[:, _fix(l, 2, 2)]], axis=1)
+
+
+def complete(W: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    """Steps 3–4: the rest of the element from its first rows; (T, 3, 15, 3) patches."""
+    tb = tables()
+    W = W.copy()
     for l in range(3):
         W[:, _unk(l, 0, 2, 2)] = (
             W[:, _unk(l, 1, 2, 1)] + W[:, _unk(l, 0, 3, 1)] + W[:, _unk((l + 1) % 3, 2, 1, 1)]
         ) / 3.0
-    # 4. the rest is affine in the three free points F; F minimises the fairness (33)
     Lw, Lf = _affine_map()
     H, Hf = _fairness_matrices()
     U0 = np.einsum("ij,tjd->tid", Lw, W)
@@ -197,9 +230,7 @@ def build_fallback(fixed: np.ndarray, edge_normals: np.ndarray, corner_normals: 
     g = np.einsum("ij,tjd->tid", Lf.T @ H, U0) + np.einsum("ij,tjd->tid", Lf.T @ Hf, fixed)
     F = -np.einsum("ij,tjd->tid", np.linalg.inv(A), g)
     U = U0 + np.einsum("ij,tjd->tid", Lf, F)
-    patches = np.concatenate([U, fixed], axis=1)[:, tb.gather]  # (T, 3, 15, 3)
-    ref = reference_normals(patches, corner_normals)
-    return patches, ref, resid
+    return np.concatenate([U, fixed], axis=1)[:, tb.gather]  # (T, 3, 15, 3)
 
 
 def reference_normals(patches: np.ndarray, corner_normals: np.ndarray) -> np.ndarray:
@@ -235,3 +266,62 @@ def certify_fallback(patches: np.ndarray, ref: np.ndarray):
         status[finite], jmin[finite] = rg.certify(J[finite], scale[finite])
     T = len(patches)
     return status.reshape(T, 3), jmin.reshape(T, 3)
+
+
+EDGE_ROW = np.array([m for m, (i, j, k) in enumerate(tri_indices(rg.DEG_J)) if k == 0])
+
+
+def repair_ribbons(W, fixed, edge_normals, corner_normals, elements: np.ndarray) -> int:
+    """Re-choose the twists of folded sub-patch edges: the ribbon coefficients d₁, d₂ that
+    maximise the smallest Bernstein coefficient of J along the outer edge (which depends
+    only on the boundary and the first row, linearly on d₁, d₂), subject to the G¹
+    conditions d(u)·n(u) ≡ 0, within a box of |d₀| + |d₃| around the least-norm choice.
+    A small LP per edge (scipy's HiGHS); W is edited in place for ``elements``.
+
+    Returns the number of sub-patch edges changed.
+    """
+    from scipy.optimize import linprog
+
+    if len(elements) == 0:
+        return 0
+    sub_W, sub_f = W[elements], fixed[elements]
+    cn = corner_normals[elements]
+
+    def edge_rows(Wx):
+        p = complete(Wx, sub_f)
+        return rg.jacobian_coefficients(p, reference_normals(p, cn))[..., EDGE_ROW]
+
+    base = edge_rows(sub_W)  # (k, 3, 8)
+    changed = 0
+    for l in range(3):
+        bad = np.nonzero((base[:, l] <= 0).any(axis=1))[0]
+        if len(bad) == 0:
+            continue
+        x0 = twists(sub_W, sub_f, l).reshape(-1, 6)
+        C = np.empty((len(sub_W), 8, 6))
+        for q in range(6):
+            Wq = sub_W.copy()
+            dx = np.zeros((len(sub_W), 6))
+            h = np.maximum(np.abs(x0).max(axis=1), 1e-300)
+            dx[:, q] = h
+            set_twists(Wq, sub_f, l, (x0 + dx).reshape(-1, 2, 3))
+            C[:, :, q] = (edge_rows(Wq)[:, l] - base[:, l]) / h[:, None]
+        d0, d3 = ribbon_ends(sub_W, sub_f, l)
+        A, b = _ribbon_system(d0, d3, edge_normals[elements, l])
+        R = np.linalg.norm(d0, axis=1) + np.linalg.norm(d3, axis=1)
+        for i in bad.tolist():
+            s = max(np.abs(base[i, l]).max(), 1e-300)
+            # variables (x - x0) in [-R, R]^6 and t <= 1; maximise t
+            A_ub = np.hstack([-C[i] / s, np.ones((8, 1))])
+            b_ub = base[i, l] / s
+            A_eq = np.hstack([A[i], np.zeros((5, 1))])
+            b_eq = b[i] - A[i] @ x0[i]
+            res = linprog(np.r_[np.zeros(6), -1.0], A_ub=A_ub, b_ub=b_ub, A_eq=A_eq,
+                          b_eq=b_eq, bounds=[(-R[i], R[i])] * 6 + [(None, 1.0)],
+                          method="highs")
+            if res.status == 0 and -res.fun > 0:
+                sub = sub_W[i : i + 1]
+                set_twists(sub, sub_f[i : i + 1], l, (x0[i] + res.x[:6]).reshape(1, 2, 3))
+                changed += 1
+    W[elements] = sub_W
+    return changed

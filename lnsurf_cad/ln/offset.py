@@ -24,9 +24,8 @@ from math import comb
 
 import numpy as np
 
-from ..bernstein import multinomials, tri_eval, tri_indices
+from ..bernstein import multinomials, tri_basis, tri_eval, tri_indices
 from ..bernstein import tri_product as _prod
-from ..errors import ConstructionError
 from .sphere import spherical_triangle_patches
 
 DEG = 10
@@ -82,16 +81,22 @@ def duffy_matrix(n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class OffsetFamily:
-    """Exact offsets of an LN surface at every distance.
+    """Offsets of an LN surface at every distance: exact rational data for its rational
+    elements (LN elements with linearly independent vertex normals, Section 5); planar
+    elements are translated (exact) and the others approximated
+    (:mod:`.offset_approx`) when an offset is built.
 
     Attributes:
         surface: the base LNSurface.
-        A: (T, 3, 2, 66, 3) W·X; Bd: (T, 3, 2, 66, 3) Σ⁴·U; D: (T, 3, 2, 66) W·Σ⁴ — the
+        A: (R, 3, 2, 66, 3) W·X; Bd: (R, 3, 2, 66, 3) Σ⁴·U; D: (R, 3, 2, 66) W·Σ⁴ — the
             numerator of the offset at distance d is A + d·Bd, the denominator D
-            (degree-10 triangular Bernstein coefficients; pieces 0 = R, 1 = B).
-        subst: (T, 3, 2, 6, 3) (ρ, σ, τ) of each piece; weight: (T, 3, 2, 6) its W.
-        min_det: smallest |det(a1, a2, a3)| of the unit vertex normals.
+            (degree-10 triangular Bernstein coefficients; pieces 0 = R, 1 = B), for the
+            R rational elements ``rational``.
+        subst: (R, 3, 2, 6, 3) (ρ, σ, τ) of each piece; weight: (R, 3, 2, 6) its W.
+        min_det: smallest |det(a1, a2, a3)| of the unit vertex normals (rational ones).
         base_error: max |x_0 - x| / size of the d = 0 self-check at sample points.
+        rational: (R,) indices of the rational elements (all elements of a pure LN
+            surface without parabolic ones).
     """
 
     surface: object
@@ -102,6 +107,23 @@ class OffsetFamily:
     weight: np.ndarray
     min_det: float
     base_error: float
+    rational: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.rational is None:
+            object.__setattr__(self, "rational", np.arange(self.D.shape[0]))
+
+    @property
+    def planar(self) -> np.ndarray:
+        """(T,) bool: exact planar elements (a constant normal: offset = translation)."""
+        return planar_elements(self.surface)
+
+    @property
+    def approximate(self) -> np.ndarray:
+        """(T,) bool: elements whose offset is approximated."""
+        out = ~self.planar
+        out[self.rational] = False
+        return out
 
     def at(self, distance: float) -> LNOffset:
         """The offset at ``distance`` (positive along the normals)."""
@@ -136,44 +158,99 @@ class LNOffset:
         return num / den
 
     def base_parameters(self, uvw: np.ndarray) -> np.ndarray:
-        """(r, s, t) of the base sub-patch for offset parameters (u, v, w) -> (T,3,2,M,3)."""
+        """(r, s, t) of the base sub-patch for offset parameters (u, v, w) -> (R,3,2,M,3)."""
         rho = tri_eval(self.family.subst, uvw, 2)
         return rho / rho.sum(axis=-1, keepdims=True)
 
+    def sample(self, rst: np.ndarray) -> np.ndarray:
+        """x + d·N̂ of every sub-patch at base parameters rst (M, 3) -> (T, 3, M, 3): the
+        offset by its definition (what the exact and the approximate faces represent)."""
+        from .offset_approx import offset_points
+
+        s = self.family.surface
+        T = s.n_elements
+        r = np.broadcast_to(np.asarray(rst, float), (3 * T,) + np.shape(rst))
+        return offset_points(s.patches.reshape(-1, 15, 3), r, self.distance).reshape(
+            T, 3, len(rst), 3)
+
+    @property
+    def approx_error(self) -> float:
+        """Largest measured error of the approximated faces (0 when there are none)."""
+        from .offset_shell import approximate_part
+
+        part = approximate_part(self)
+        return float(part.max_error) if part is not None else 0.0
+
     def to_shell_description(self, name: str | None = None):
-        """Kernel-neutral shell of rational (10, 10) faces (see :mod:`.offset_shell`)."""
+        """Kernel-neutral shell of (10, 10) faces: rational exact ones, translated planar
+        ones and approximate ones (see :mod:`.offset_shell`)."""
         from .offset_shell import offset_shell_description
 
         nm = name if name is not None else f"offset {self.distance:g}"
         return offset_shell_description(self, name=nm)
 
-    def self_intersections(self, samples: int = 12, seed: int = 0) -> np.ndarray:
-        """Elements where the offset is singular or reversed (1 + d·κ ≤ 0 somewhere).
+    def self_intersections(self, samples: int = 16, seed: int = 0) -> np.ndarray:
+        """Elements where the offset is singular or reversed: 1 − d·κᵢ ≤ 0 for a principal
+        curvature κᵢ somewhere (κ > 0 where the surface bends towards its normal, so an
+        offset towards the centre of curvature by d ≥ 1/κ folds).
 
-        Tests the sign of the offset's Jacobian against the base normal at sample points
-        of every sub-patch (x_d = x + d N̂, ∂N̂ = (∂N - (N̂·∂N) N̂)/|N|).
+        Both principal curvatures are tested (the sign of the offset Jacobian alone,
+        (1 − dκ₁)(1 − dκ₂), misses offsets beyond both radii).  The curvatures come from
+        the exact first and second derivatives, sampled at random points of every
+        sub-patch plus its corners (a sampled test, not a bound).
         """
         s = self.family.surface
         rng = np.random.default_rng(seed)
         rst = np.vstack([rng.dirichlet(np.ones(3), size=samples), np.eye(3) * 0.98 + 0.0066])
-        x1, x2 = s.tangents(rst)
-        N = np.einsum("mk,tlkd->tlmd", rst, s.patch_normals)
-        nl = np.linalg.norm(N, axis=-1, keepdims=True)
-        Nh = N / nl
-        pn = s.patch_normals
-        dN1 = (pn[:, :, 2] - pn[:, :, 1])[:, :, None, :]  # ∂ along direction 1: n3 - n2
-        dN2 = (pn[:, :, 0] - pn[:, :, 2])[:, :, None, :]  # direction 2: n1 - n3
+        k1, k2 = principal_curvatures(s.patches, rst)
         d = self.distance
+        bad = ((1 - d * k1) <= 0) | ((1 - d * k2) <= 0)
+        return np.nonzero(bad.any(axis=(1, 2)))[0]
 
-        def dunit(dN):
-            return (dN - np.sum(Nh * dN, axis=-1, keepdims=True) * Nh) / nl
 
-        y1 = x1 + d * dunit(dN1)
-        y2 = x2 + d * dunit(dN2)
-        J0 = np.sum(np.cross(x1, x2) * Nh, axis=-1)
-        Jd = np.sum(np.cross(y1, y2) * Nh, axis=-1)
-        bad = (Jd * np.sign(J0) <= 0).any(axis=(1, 2))
-        return np.nonzero(bad)[0]
+def principal_curvatures(patches: np.ndarray, rst: np.ndarray):
+    """Principal curvatures (..., 3, M) twice (κ₁ ≤ κ₂) of quartic sub-patches
+    (..., 3, 15, 3) at barycentrics rst (M, 3), signed against the derivative normal
+    x_1 × x_2 (κ > 0: bending towards it)."""
+    from ..bernstein import derivative_matrices
+
+    D1, D2, _ = derivative_matrices(4)
+    E1, E2, _ = derivative_matrices(3)
+    B3, B2 = tri_basis(3, rst), tri_basis(2, rst)
+    d1 = np.einsum("ab,...bd->...ad", D1, patches)
+    d2 = np.einsum("ab,...bd->...ad", D2, patches)
+    x1 = np.einsum("mn,...nd->...md", B3, d1)
+    x2 = np.einsum("mn,...nd->...md", B3, d2)
+    x11 = np.einsum("mn,ab,...bd->...md", B2, E1, d1)
+    x12 = np.einsum("mn,ab,...bd->...md", B2, E2, d1)
+    x22 = np.einsum("mn,ab,...bd->...md", B2, E2, d2)
+    n = np.cross(x1, x2)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    E = np.sum(x1 * x1, -1)
+    F = np.sum(x1 * x2, -1)
+    G = np.sum(x2 * x2, -1)
+    L = np.sum(x11 * n, -1)
+    M = np.sum(x12 * n, -1)
+    N = np.sum(x22 * n, -1)
+    det = E * G - F * F
+    H = (E * N - 2 * F * M + G * L) / (2 * det)  # mean curvature
+    K = (L * N - M * M) / det
+    disc = np.sqrt(np.maximum(H * H - K, 0.0))
+    return H - disc, H + disc
+
+
+def planar_elements(surface) -> np.ndarray:
+    """(T,) bool: exact elements whose three corner normals are parallel (flat patches)."""
+    cn = surface.corner_normals
+    a = np.linalg.norm(np.cross(cn[:, 0], cn[:, 1]), axis=1)
+    b = np.linalg.norm(np.cross(cn[:, 0], cn[:, 2]), axis=1)
+    return np.asarray(surface.exact, bool) & (a < 1e-12) & (b < 1e-12)
+
+
+def rational_elements(surface) -> np.ndarray:
+    """(T,) bool: LN elements with an exact rational offset (no parabolic sub-patch)."""
+    det = sub_patch_normal_dets(surface).reshape(-1, 3).min(axis=1)
+    return np.asarray(surface.exact, bool) & (det >= PARABOLIC_DET) & ~planar_elements(surface)
 
 
 def sub_patch_normal_dets(surface) -> np.ndarray:
@@ -185,32 +262,22 @@ def sub_patch_normal_dets(surface) -> np.ndarray:
 
 
 def offset_family(surface) -> OffsetFamily:
-    """Build the exact offset family of an LN surface (all sub-patches, both pieces).
-
-    Raises:
-        ConstructionError: sub-patches whose vertex normals are (nearly) linearly
-            dependent (parabolic, Remark 1 after Corollary 7): no Gramian ellipsoid.
-    """
-    T = surface.n_elements
-    pn = surface.patch_normals.reshape(-1, 3, 3)  # (3T, 3, 3): n1, n2, n3
-    det = sub_patch_normal_dets(surface)
-    bad = np.nonzero(det < PARABOLIC_DET)[0]
-    if len(bad):
-        els = np.unique(bad // 3)
-        parts = [f"element {e} (vertices {', '.join(map(str, surface.faces[e]))})" for e in els[:6]]
-        raise ConstructionError(
-            f"no exact offset: {len(els)} element(s) are parabolic (vertex normals linearly "
-            f"dependent, |det| < {PARABOLIC_DET:g}, min {det.min():.1e}): "
-            + "; ".join(parts) + (" ..." if len(els) > 6 else ""),
-            elements=els,
-        )
+    """Build the offset family of an LN surface: exact rational data for every rational
+    element (both pieces of every sub-patch); planar elements are translated and the rest
+    (fallback and parabolic elements, Remark 1 after Corollary 7) approximated when an
+    offset is built."""
+    rat = np.nonzero(rational_elements(surface))[0]
+    R = len(rat)
+    pn = surface.patch_normals[rat].reshape(-1, 3, 3)  # (3R, 3, 3): n1, n2, n3
+    det = np.abs(np.linalg.det(pn / np.linalg.norm(pn, axis=-1, keepdims=True))) if R else \
+        np.zeros(0)
     P = len(pn)
     A = np.empty((P, 2, 66, 3))
     Bd = np.empty((P, 2, 66, 3))
     D = np.empty((P, 2, 66))
     subst = np.empty((P, 2, 6, 3))
     weight = np.empty((P, 2, 6))
-    b = surface.patches.reshape(-1, 15, 3)
+    b = surface.patches[rat].reshape(-1, 15, 3)
     for a in range(0, P, CHUNK):
         sl = slice(a, min(a + CHUNK, P))
         n1, n2, n3 = pn[sl, 0], pn[sl, 1], pn[sl, 2]
@@ -229,15 +296,16 @@ def offset_family(surface) -> OffsetFamily:
             weight[sl, q] = W
     fam = OffsetFamily(
         surface=surface,
-        A=A.reshape(T, 3, 2, 66, 3),
-        Bd=Bd.reshape(T, 3, 2, 66, 3),
-        D=D.reshape(T, 3, 2, 66),
-        subst=subst.reshape(T, 3, 2, 6, 3),
-        weight=weight.reshape(T, 3, 2, 6),
+        A=A.reshape(R, 3, 2, 66, 3),
+        Bd=Bd.reshape(R, 3, 2, 66, 3),
+        D=D.reshape(R, 3, 2, 66),
+        subst=subst.reshape(R, 3, 2, 6, 3),
+        weight=weight.reshape(R, 3, 2, 6),
         min_det=float(det.min()) if len(det) else 1.0,
         base_error=0.0,
+        rational=rat,
     )
-    object.__setattr__(fam, "base_error", _base_self_check(fam))
+    object.__setattr__(fam, "base_error", _base_self_check(fam) if R else 0.0)
     return fam
 
 
@@ -249,11 +317,12 @@ def forward_error(off: LNOffset, samples: int = 6, seed: int = 1):
     xd = off.evaluate(uvw)  # (T, 3, 2, M, 3)
     rst = off.base_parameters(uvw)
     s = off.family.surface
+    rat = off.family.rational
     from ..bernstein import tri_basis
 
-    B = tri_basis(4, rst)  # (T, 3, 2, M, 15)
-    x = np.einsum("tlqmn,tlnd->tlqmd", B, s.patches)
-    N = np.einsum("tlqmk,tlkd->tlqmd", rst, s.patch_normals)
+    B = tri_basis(4, rst)  # (R, 3, 2, M, 15)
+    x = np.einsum("tlqmn,tlnd->tlqmd", B, s.patches[rat])
+    N = np.einsum("tlqmk,tlkd->tlqmd", rst, s.patch_normals[rat])
     ref = x + off.distance * N / np.linalg.norm(N, axis=-1, keepdims=True)
     err = float(np.abs(xd - ref).max()) if xd.size else 0.0
     size = max(s.bbox_diagonal(), 1e-300)
@@ -267,7 +336,7 @@ def _base_self_check(fam: OffsetFamily, limit: int = 2048) -> float:
     pick = np.unique(np.linspace(0, T - 1, min(T, limit)).astype(int))
     sub = OffsetFamily(fam.surface, fam.A[pick], fam.Bd[pick], fam.D[pick], fam.subst[pick],
                        fam.weight[pick], fam.min_det, 0.0)
-    object.__setattr__(sub, "surface", _SubSurface(fam.surface, pick))
+    object.__setattr__(sub, "surface", _SubSurface(fam.surface, fam.rational[pick]))
     return forward_error(sub.at(0.0), samples=3)[0]
 
 

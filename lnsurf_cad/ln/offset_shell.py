@@ -1,39 +1,50 @@
-"""Exact offset → kernel-neutral shell of rational (10, 10) tensor-product faces.
+"""An offset → kernel-neutral shell: exact rational faces, translated planar faces and
+approximate faces, sharing their edges.
 
-Each rational triangular offset piece (degree 10) is rewritten exactly over the unit
-square by (u, v, w) = ((1-y)(1-x), (1-y)x, y) (:func:`.offset.duffy_matrix`).  Why this
-route:
+Three kinds of element (:class:`~lnsurf_cad.ln.offset.OffsetFamily`):
 
-* the tensor coefficients are blossom values of the triangular patch at points of its
-  own triangle, so positive triangular weights give positive tensor weights (OCCT rejects
-  others) — the tensor-product extension of the triangle to the whole square, which the
-  trimmed route needs, has no such guarantee;
-* the faces are untrimmed: their boundaries are iso-lines with straight pcurves, so
-  shared edges are exact and SameParameter holds by construction;
-* the price is one collapsed side per piece (y = 1, at the w-vertex), a degenerated edge
-  like a cone apex — and the biangle's own collapsed side (Jüttler–Sampoli, Remark in
-  5.3) becomes a second one.  One face per piece (2 per sub-patch) keeps the face count
-  as low as the paper's degree-10 representation allows.
+* **rational** LN elements: each rational triangular offset piece (degree 10) is rewritten
+  exactly over the unit square by (u, v, w) = ((1-y)(1-x), (1-y)x, y)
+  (:func:`.offset.duffy_matrix`): positive triangular weights give positive tensor
+  weights (OCCT rejects others); the faces are untrimmed, their boundaries iso-lines with
+  straight pcurves, so shared edges are exact; the price is one collapsed side per piece
+  (y = 1) and the biangle's own collapsed side (Jüttler–Sampoli, Remark in 5.3).  Two
+  faces per sub-patch.
+* **planar** elements (constant normal n): the base sub-patches translated by d·n, one
+  trimmed (4, 4) face each, exactly as the base (:mod:`.shell`).
+* **approximate** elements (fallback and parabolic ones): one polynomial (10, 10) face
+  per sub-patch over the same square, collapsed at the centre (:mod:`.offset_approx`).
 
-Square sides (CCW loop y=0, x=1, y=1, x=0) of the pieces of sub-patch l (corners r, s, t
-= v[(l+1)%3], v[(l+2)%3], centre):
+Square sides (CCW loop y=0, x=1, y=1, x=0) of sub-patch l (corners r, s, t =
+v[(l+1)%3], v[(l+2)%3], centre):
 
-    R: y=0 outer mesh edge r→s | x=1 inner edge s→centre | y=1 collapsed at centre |
-       x=0 small circle edge r→centre (traversed backwards)
-    B: y=0 collapsed at r | x=1 small circle edge r→centre | y=1 collapsed at centre |
-       x=0 inner edge r→centre (traversed backwards)
+    R:      y=0 outer mesh edge r→s | x=1 inner edge s→centre | y=1 collapsed at centre |
+            x=0 small circle edge r→centre (traversed backwards)
+    B:      y=0 collapsed at r | x=1 small circle edge r→centre | y=1 collapsed at centre |
+            x=0 inner edge r→centre (traversed backwards)
+    approx: y=0 outer mesh edge r→s | x=1 inner edge s→centre | y=1 collapsed at centre |
+            x=0 inner edge r→centre (traversed backwards)
 
-Edge curves are the degree-10 boundary coefficients of one face (they are shared
-exactly, up to round-off, by the neighbour, because both use the standard-form arc).
+Every edge is a degree-10 Bézier curve.  An outer edge between a rational and an
+approximate element uses the exact curve; the approximate face follows it in the same
+parameter (its map φ) within the fit error, which is recorded as the edge's tolerance.
+Between approximate or planar faces the curves are the same poles on both sides.  Along
+a crease the two sides' offsets are different curves: each side has its own edge there
+(the offset body is open along creases; the summary says so).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..bernstein import idx
+from ..bernstein import elevate_curve, idx, tri_to_tensor_matrix
 from ..faces import BSplineLayout, FaceBlock, ShellDescription
+from . import offset_approx as oa
 from .offset import DEG, duffy_matrix
+
+_TRI2_EDGE = [0, 1, 3]  # degree-2 triangular indices 200, 110, 020 (the side w = 0)
 
 
 def _edge_coeff_index(side: str) -> np.ndarray:
@@ -48,123 +59,430 @@ def _edge_coeff_index(side: str) -> np.ndarray:
     raise ValueError(side)
 
 
-def offset_shell_description(off, name: str) -> ShellDescription:
-    """Shell description of an :class:`~lnsurf_cad.ln.offset.LNOffset`."""
+def _elevate_to(poles: np.ndarray, degree: int) -> np.ndarray:
+    while poles.shape[-2] - 1 < degree:
+        poles = elevate_curve(poles)
+    return poles
+
+
+@dataclass(frozen=True)
+class _Topology:
+    """Element classes and edge ids shared by the parts of one offset body."""
+
+    rational: np.ndarray  # (T,) bool
+    planar: np.ndarray
+    approx: np.ndarray
+    rpos: np.ndarray  # (T,) position in the family arrays, -1 if not rational
+    apos: np.ndarray  # (T,) position among the approximate elements, -1 if not
+    wedge: np.ndarray  # (T, 3) offset vertex of every corner
+    n_wedges: int
+    ef: np.ndarray  # (E, 2) faces on every edge
+    side_id: np.ndarray  # (E, 2) offset edge id of every edge side (-1: no face)
+    n_mesh_edges: int
+
+
+def _topology(off) -> _Topology:
+    from ..mesh import corner_wedges, edge_face_table
+
     fam = off.family
     s = fam.surface
     T = s.n_elements
     E = len(s.edges)
-    nV = len(s.vertices)
-    num = off.numerator  # (T, 3, 2, 66, 3)
-    den = off.denominator  # (T, 3, 2, 66)
+    rational = np.zeros(T, dtype=bool)
+    rational[fam.rational] = True
+    planar = fam.planar & ~rational
+    approx = ~rational & ~planar
+    rpos = np.full(T, -1)
+    rpos[fam.rational] = np.arange(len(fam.rational))
+    apos = np.full(T, -1)
+    apos[approx] = np.arange(int(approx.sum()))
+    wedge, n_w = corner_wedges(s.faces, s.corner_normals)
+    ef = edge_face_table(s.face_edges, E)
+    crease = np.asarray(s.crease_edges, bool)
+    side_id = np.where(ef >= 0, np.arange(E)[:, None], -1)
+    c = np.nonzero(crease & (ef[:, 1] >= 0))[0]
+    side_id[c, 1] = E + np.arange(len(c))
+    return _Topology(rational, planar, approx, rpos, apos, wedge, n_w, ef, side_id, E + len(c))
+
+
+@dataclass(frozen=True)
+class ApproximatePart:
+    """The approximate faces of an offset and what the shell needs of them.
+
+    Attributes:
+        elements: (A,) approximate elements.
+        faces: :class:`~lnsurf_cad.ln.offset_approx.ApproxFaces` (poles, error).
+        outer_tolerance: (A, 3) deviation of each face's outer side from the exact edge
+            curve of a rational neighbour (0 where the curves are the same poles).
+        max_error: largest measured error (faces and shared exact edges).
+    """
+
+    elements: np.ndarray
+    faces: oa.ApproxFaces
+    outer_tolerance: np.ndarray
+    max_error: float
+
+
+def approximate_part(off) -> ApproximatePart | None:
+    """The approximate faces of an offset (computed once per offset, cached on it)."""
+    cached = off.__dict__.get("_approx_part", False)
+    if cached is not False:
+        return cached
+    top = _topology(off)
+    part = _fit_approximate(off, top) if top.approx.any() else None
+    object.__setattr__(off, "_approx_part", part)
+    return part
+
+
+def _fit_approximate(off, top: _Topology) -> ApproximatePart:
+    fam = off.family
+    s = fam.surface
+    d = off.distance
+    el = np.nonzero(top.approx)[0]
+    A = len(el)
+    P = s.patches[el]  # (A, 3, 15, 3)
+    phi = np.broadcast_to(oa.IDENTITY_PHI, (A, 3, 3, 2)).copy()
+    outer = np.empty((A, 3, DEG + 1, 3))
+    exact_curve = np.zeros((A, 3), dtype=bool)
+    fixed_row = np.zeros((A, 3), dtype=bool)
+    for l in range(3):
+        e = s.face_edges[el, l]
+        fwd = s.face_edge_forward[el, l]
+        other = np.where(top.ef[e, 0] == el, top.ef[e, 1], top.ef[e, 0])
+        smooth = (other >= 0) & ~np.asarray(s.crease_edges, bool)[e]
+        rat = smooth & top.rational[np.maximum(other, 0)]
+        if rat.any():
+            phi[rat, l] = _neighbour_phi(fam, top, other[rat], e[rat])
+            exact_curve[rat, l] = True
+        pla = smooth & top.planar[np.maximum(other, 0)]
+        if pla.any():  # the planar neighbour's translated edge: exact, same parameter
+            cub = s.edge_cubics[e[pla]]
+            cub = np.where(fwd[pla, None, None], cub, cub[:, ::-1])
+            n = _unit_rows(s.corner_normals[other[pla], 0])
+            outer[pla, l] = _elevate_to(cub, DEG) + d * n[:, None, :]
+            fixed_row[pla, l] = True
+    # outer rows fitted: shared between two approximate faces on one smooth edge
+    for l in range(3):
+        need = ~fixed_row[:, l]
+        if need.any():
+            samples = oa.outer_edge_samples(P[need, l], d, phi[need, l])
+            outer[need, l] = oa.fit_curve(samples)
+    _share_rows(s, top, el, outer, fixed_row | exact_curve)
+    inner = np.stack([oa.fit_curve(oa.inner_edge_samples(P, d, l)) for l in range(3)],
+                     axis=1)  # inner[:, l]: r = 0 edge of sub-patch l, s-vertex -> centre
+    centre = oa.centre_offsets(P, d)
+    for l in range(3):  # exact end points shared with the vertices and the centre
+        inner[:, l, -1] = centre
+    boundary = {
+        "outer": outer,
+        "inner_s": inner,  # x = 1 of sub-patch l: its r = 0 edge
+        "inner_r": inner[:, [2, 0, 1]],  # x = 0: the r = 0 edge of sub-patch l - 1
+        "centre": centre,
+    }
+    faces = oa.fit_faces(P, d, phi, boundary)
+    tol = np.zeros((A, 3))
+    if exact_curve.any():
+        tol = _exact_edge_deviation(fam, top, off, el, faces.poles, exact_curve)
+    err = max(float(faces.error.max()), float(tol.max()))
+    return ApproximatePart(el, faces, tol, err)
+
+
+def _unit_rows(x):
+    return x / np.linalg.norm(x, axis=-1, keepdims=True)
+
+
+def _neighbour_phi(fam, top, nb, e):
+    """(n, 3, 2) map φ of faces whose outer edge e is shared with rational element nb:
+    φ(x) = 1 − u'(1 − x), u' = σ/(ρ + σ) along the neighbour's patch R."""
+    s = fam.surface
+    k = np.argmax(s.face_edges[nb] == e[:, None], axis=1)
+    sub = fam.subst[top.rpos[nb], k, 0]  # (n, 6, 3): (ρ, σ, τ) of piece R
+    rho, sig = sub[:, _TRI2_EDGE, 0], sub[:, _TRI2_EDGE, 1]
+    return np.stack([sig[:, ::-1], rho[:, ::-1]], axis=2)
+
+
+def _share_rows(s, top, el, outer, keep):
+    """Make the two approximate faces on a smooth edge use the same (reversed) row."""
+    pos = np.full(s.n_elements, -1)
+    pos[el] = np.arange(len(el))
+    crease = np.asarray(s.crease_edges, bool)
+    for l in range(3):
+        e = s.face_edges[el, l]
+        other = np.where(top.ef[e, 0] == el, top.ef[e, 1], top.ef[e, 0])
+        both = (other >= 0) & ~crease[e] & ~keep[:, l]
+        both &= top.approx[np.maximum(other, 0)]
+        first = both & (el < other)
+        if not first.any():
+            continue
+        o = pos[other[first]]
+        ko = np.argmax(s.face_edges[other[first]] == e[first][:, None], axis=1)
+        outer[o, ko] = outer[first, l][:, ::-1]
+
+
+def _exact_edge_deviation(fam, top, off, el, poles, exact_curve):
+    """Distance between approximate faces' outer sides and the exact neighbour curves."""
+    from ..bernstein import bernstein_1d
+
+    s = fam.surface
+    t = np.linspace(0.0, 1.0, 21)
+    out = np.zeros(exact_curve.shape)
+    num, den = off.numerator, off.denominator
+    ii = _edge_coeff_index("uv")
+    for l in range(3):
+        sel = np.nonzero(exact_curve[:, l])[0]
+        if len(sel) == 0:
+            continue
+        e = s.face_edges[el[sel], l]
+        nb = np.where(top.ef[e, 0] == el[sel], top.ef[e, 1], top.ef[e, 0])
+        k = np.argmax(s.face_edges[nb] == e[:, None], axis=1)
+        r = top.rpos[nb]
+        w = den[r, k, 0][:, ii]
+        cp = num[r, k, 0][:, ii, :] / w[..., None]
+        B = bernstein_1d(DEG, t)
+        hw = np.einsum("mi,ei,eid->emd", B, w, cp) / np.einsum("mi,ei->em", B, w)[..., None]
+        # our side y = 0 at x = 1 - t follows the neighbour's curve at t
+        row = poles[sel, l, :, 0]
+        ours = np.einsum("mi,eid->emd", bernstein_1d(DEG, 1 - t), row)
+        out[sel, l] = np.linalg.norm(ours - hw, axis=-1).max(axis=1)
+    return out
+
+
+# ---------------------------------------------------------------- the shell
+
+
+def offset_shell_description(off, name: str) -> ShellDescription:
+    """Shell description of an :class:`~lnsurf_cad.ln.offset.LNOffset`."""
+    fam = off.family
+    s = fam.surface
+    d = off.distance
+    top = _topology(off)
+    T = s.n_elements
+    E = len(s.edges)
+    R = len(fam.rational)
+    part = approximate_part(off)
+    A = 0 if part is None else len(part.elements)
+
+    # vertices: one per wedge (each side of a crease its own), then the centres
+    cn = _unit_rows(s.corner_normals)
+    vert = np.zeros((top.n_wedges, 3))
+    vert[top.wedge.ravel()] = (s.vertices[s.faces] + d * cn).reshape(-1, 3)
+    centres = np.zeros((T, 3))
+    num, den = off.numerator, off.denominator
+    c_w = idx(DEG, 0, 0, DEG)
+    if R:
+        centres[fam.rational] = num[:, 0, 0, c_w] / den[:, 0, 0, c_w, None]
+    pl = np.nonzero(top.planar)[0]
+    if len(pl):
+        centres[pl] = s.patches[pl, 0, idx(4, 0, 0, 4)] + d * cn[pl, 0]
+    if A:
+        centres[part.elements] = part.faces.poles[:, 0, 0, DEG]
+    vertices = np.concatenate([vert, centres])
+    W = top.n_wedges
+
+    # edges
+    n_me = top.n_mesh_edges
+    base_i = n_me
+    base_c = base_i + 3 * T
+    base_d = base_c + 3 * R
+    base_d2 = base_d + 9 * R
+    n_edges = base_d2 + 3 * A
+    poles = np.zeros((n_edges, DEG + 1, 3))
+    weights = np.ones((n_edges, DEG + 1))
+    ev = np.zeros((n_edges, 2), dtype=np.int64)
+    degenerate = np.zeros(n_edges, dtype=bool)
+    tolerance = np.zeros(n_edges)
 
     def curve(t, l, q, side):
         ii = _edge_coeff_index(side)
-        w = den[t, l, q][..., ii]
-        return num[t, l, q][..., ii, :] / w[..., None], w
+        r = top.rpos[t]
+        w = den[r, l, q][..., ii]
+        return num[r, l, q][..., ii, :] / w[..., None], w
 
-    # vertices: offsets of the mesh vertices and of the element centres
-    c_uv = idx(DEG, DEG, 0, 0)
-    c_w = idx(DEG, 0, 0, DEG)
-    nrm = s.normals / np.linalg.norm(s.normals, axis=1, keepdims=True)
-    vert_of = s.vertices + off.distance * nrm  # exact; overwritten by the faces' corners
-    corner_pts = num[:, :, 0, c_uv] / den[:, :, 0, c_uv, None]  # R's u-vertex = corner r
-    r_corner = s.faces[:, [1, 2, 0]]  # corner r of sub-patch l is faces[:, (l+1)%3]
-    vert_of[r_corner.ravel()] = corner_pts.reshape(-1, 3)
-    centres = num[:, 0, 0, c_w] / den[:, 0, 0, c_w, None]
-    vertices = np.concatenate([vert_of, centres])
+    # mesh edges, per side (an id is written by each side; smooth edges take the
+    # rational, then the planar, then the approximate side)
+    order = [top.approx, top.planar, top.rational]
+    for side in (0, 1):
+        for cls in order:
+            t = top.ef[:, side]
+            e = np.nonzero((t >= 0) & cls[np.maximum(t, 0)])[0]
+            if len(e) == 0:
+                continue
+            t = t[e]
+            k = np.argmax(s.face_edges[t] == e[:, None], axis=1)
+            fwd = s.face_edge_forward[t, k]
+            ids = top.side_id[e, side]
+            ends = s.edges[e]
+            ka = np.argmax(s.faces[t] == ends[:, :1], axis=1)
+            kb = np.argmax(s.faces[t] == ends[:, 1:], axis=1)
+            ev[ids] = np.stack([top.wedge[t, ka], top.wedge[t, kb]], axis=1)
+            if cls is top.rational:
+                p, w = curve(t, k, 0, "uv")
+            elif cls is top.planar:
+                p = _elevate_to(s.edge_cubics[e], DEG) + d * cn[t, 0][:, None, :]
+                w = np.ones((len(e), DEG + 1))
+                fwd = np.ones(len(e), dtype=bool)  # edge_cubics run along the edge already
+            else:
+                a = top.apos[t]
+                p = part.faces.poles[a, k, :, 0]  # the face's side y = 0, r -> s
+                w = np.ones((len(e), DEG + 1))
+                tolerance[ids] = np.maximum(tolerance[ids], part.outer_tolerance[a, k])
+            rev = ~fwd
+            p, w = p.copy(), w.copy()
+            p[rev], w[rev] = p[rev, ::-1], w[rev, ::-1]
+            poles[ids], weights[ids] = p, w
 
-    # edges, in blocks: mesh edges E, inner edges 3T (corner k -> centre), small circles
-    # 3T (sub-patch l, r -> centre), degenerate 9T (R@centre, B@r, B@centre per sub-patch)
-    from ..mesh import edge_face_table
-
-    ef = edge_face_table(s.face_edges, E)[:, 0]
-    kk = np.argmax(s.face_edges[ef] == np.arange(E)[:, None], axis=1)
-    p_m, w_m = curve(ef, kk, 0, "uv")
-    rev = ~s.face_edge_forward[ef, kk]
-    p_m[rev], w_m[rev] = p_m[rev, ::-1], w_m[rev, ::-1]
+    # inner edges: corner k of element t -> its centre
     tt = np.repeat(np.arange(T), 3)
-    ks = np.tile(np.arange(3), T)
-    p_i, w_i = curve(tt, (ks + 1) % 3, 0, "vw")  # R of sub-patch with s-corner k
-    ll = ks
-    p_c, w_c = curve(tt, ll, 0, "uw")
-    centre_of = nV + tt
-    r_of = s.faces[tt, (ll + 1) % 3]
-    deg_vert = np.concatenate([centre_of, r_of, centre_of])
-    p_d = np.repeat(vertices[deg_vert][:, None, :], DEG + 1, axis=1)
-    w_d = np.ones((len(deg_vert), DEG + 1))
+    kk = np.tile(np.arange(3), T)
+    ii_ids = base_i + 3 * tt + kk
+    ev[ii_ids] = np.stack([top.wedge[tt, kk], W + tt], axis=1)
+    lsub = (kk + 1) % 3  # the sub-patch whose s-vertex is corner k
+    for cls in order:
+        sel = cls[tt]
+        if not sel.any():
+            continue
+        t, k, l = tt[sel], kk[sel], lsub[sel]
+        if cls is top.rational:
+            p, w = curve(t, l, 0, "vw")
+        elif cls is top.planar:
+            inner_idx = np.array([idx(4, 0, 4 - j, j) for j in range(5)])
+            p = _elevate_to(s.patches[t, l][:, inner_idx], DEG) + d * cn[t, 0][:, None, :]
+            w = np.ones((len(t), DEG + 1))
+        else:
+            p = part.faces.poles[top.apos[t], l, DEG, :]  # side x = 1 of sub-patch l
+            w = np.ones((len(t), DEG + 1))
+        poles[ii_ids[sel]], weights[ii_ids[sel]] = p, w
 
-    base_i, base_c, base_d = E, E + 3 * T, E + 6 * T
-    edge_poles = np.concatenate([p_m, p_i, p_c, p_d])
-    edge_weights = np.concatenate([w_m, w_i, w_c, w_d])
-    edge_vertices = np.concatenate(
-        [
-            s.edges,
-            np.stack([s.faces.ravel(), centre_of], axis=1),
-            np.stack([r_of, centre_of], axis=1),
-            np.stack([deg_vert, deg_vert], axis=1),
-        ]
+    # rational elements: small circles and their collapsed sides
+    if R:
+        rt = np.repeat(fam.rational, 3)
+        rl = np.tile(np.arange(3), R)
+        sub = 3 * np.repeat(np.arange(R), 3) + rl
+        p, w = curve(rt, rl, 0, "uw")
+        poles[base_c + sub], weights[base_c + sub] = p, w
+        r_of = top.wedge[rt, (rl + 1) % 3]
+        ev[base_c + sub] = np.stack([r_of, W + rt], axis=1)
+        deg_vert = np.concatenate([W + rt, r_of, W + rt])
+        dd = base_d + np.arange(9 * R)
+        ev[dd] = np.stack([deg_vert, deg_vert], axis=1)
+        poles[dd] = vertices[deg_vert][:, None, :]
+        degenerate[dd] = True
+    if A:
+        at = np.repeat(part.elements, 3)
+        dd = base_d2 + np.arange(3 * A)
+        ev[dd] = np.stack([W + at, W + at], axis=1)
+        poles[dd] = vertices[W + at][:, None, :]
+        degenerate[dd] = True
+
+    blocks = []
+    if R:
+        blocks.append(_rational_block(off, top, base_i, base_c, base_d))
+    if len(pl):
+        blocks.append(_planar_block(s, top, pl, d, cn, base_i))
+    if A:
+        blocks.append(_approx_block(s, top, part, base_i, base_d2))
+    used = np.concatenate([b.loop_edges.ravel() for b in blocks])
+    uses = np.bincount(used, minlength=n_edges)
+    return ShellDescription(
+        name=name,
+        vertices=vertices,
+        edge_vertices=ev,
+        edge_poles=poles,
+        edge_weights=weights,
+        blocks=tuple(blocks),
+        boundary_edges=np.nonzero((uses == 1) & ~degenerate)[0],
+        edge_degenerate=degenerate,
+        edge_tolerance=tolerance if tolerance.any() else None,
     )
-    degenerate = np.zeros(len(edge_vertices), dtype=bool)
-    degenerate[base_d:] = True
 
-    # faces: (t, l, q) -> 6T faces; poles from the exact Duffy rewrite
+
+def _side_pcurves(forward: np.ndarray) -> np.ndarray:
+    """(F, 4, 2, 2) pcurves of the square sides y0, x1, y1, x0 in edge direction."""
+    side_loop = np.array([[[0, 0], [1, 0]], [[1, 0], [1, 1]], [[1, 1], [0, 1]],
+                          [[0, 1], [0, 0]]], dtype=float)
+    pc = np.broadcast_to(side_loop, (len(forward), 4, 2, 2)).copy()
+    flip = ~forward
+    pc[flip] = pc[flip][:, ::-1]
+    return pc
+
+
+def _rational_block(off, top, base_i, base_c, base_d) -> FaceBlock:
+    fam = off.family
+    s = fam.surface
+    R = len(fam.rational)
+    num, den = off.numerator, off.denominator
     Tm = duffy_matrix(DEG).reshape((DEG + 1) ** 2, -1)  # (121, 66)
     n2 = (DEG + 1) ** 2
     wts = (den.reshape(-1, 66) @ Tm.T).reshape(-1, DEG + 1, DEG + 1)
     numf = num.reshape(-1, 66, 3)
     hom = (Tm @ numf.transpose(1, 0, 2).reshape(66, -1)).reshape(n2, -1, 3)
     poles = (hom.transpose(1, 0, 2) / wts.reshape(-1, n2, 1)).reshape(-1, DEG + 1, DEG + 1, 3)
-    F = 6 * T
-    ft = np.repeat(np.arange(T), 6)
-    fl = np.tile(np.repeat(np.arange(3), 2), T)
-    fq = np.tile(np.array([0, 1]), 3 * T)
-    sub = 3 * ft + fl
-    outer = s.face_edges[ft, fl]
+    F = 6 * R
+    fr = np.repeat(np.arange(R), 6)  # position among the rational elements
+    ft = fam.rational[fr]
+    fl = np.tile(np.repeat(np.arange(3), 2), R)
+    fq = np.tile(np.array([0, 1]), 3 * R)
+    sub = 3 * fr + fl
+    outer = top.side_id[s.face_edges[ft, fl], np.where(top.ef[s.face_edges[ft, fl], 0] == ft,
+                                                       0, 1)]
     fwd = s.face_edge_forward[ft, fl]
-    s_corner, r_corner_l = (fl + 2) % 3, (fl + 1) % 3
+    s_corner, r_corner = (fl + 2) % 3, (fl + 1) % 3
     loop = np.empty((F, 4), dtype=np.int64)
     forward = np.empty((F, 4), dtype=bool)
-    R = fq == 0
-    Bq = ~R
-    # R: outer, inner(s), degenerate@centre, small circle (backwards)
-    loop[R] = np.stack(
-        [outer[R], base_i + 3 * ft[R] + s_corner[R], base_d + sub[R], base_c + sub[R]], axis=1
-    )
-    forward[R] = np.stack([fwd[R], np.ones(R.sum(), bool), np.ones(R.sum(), bool),
-                           np.zeros(R.sum(), bool)], axis=1)
-    # B: degenerate@r, small circle, degenerate@centre, inner(r) (backwards)
-    nT3 = 3 * T
-    loop[Bq] = np.stack(
-        [base_d + nT3 + sub[Bq], base_c + sub[Bq], base_d + 2 * nT3 + sub[Bq],
-         base_i + 3 * ft[Bq] + r_corner_l[Bq]], axis=1
-    )
-    forward[Bq] = np.stack([np.ones(Bq.sum(), bool), np.ones(Bq.sum(), bool),
-                            np.ones(Bq.sum(), bool), np.zeros(Bq.sum(), bool)], axis=1)
-    # pcurves in edge direction (start uv, end uv); sides in loop order y0, x1, y1, x0
-    side_loop = np.array([[[0, 0], [1, 0]], [[1, 0], [1, 1]], [[1, 1], [0, 1]], [[0, 1], [0, 0]]],
-                         dtype=float)
-    pc = np.broadcast_to(side_loop, (F, 4, 2, 2)).copy()
-    flip = ~forward
-    pc[flip] = pc[flip][:, ::-1]
-    block = FaceBlock(
-        layout=BSplineLayout.bezier(DEG, DEG),
-        poles=poles,
-        weights=wts,
-        loop_edges=loop,
-        loop_forward=forward,
-        pcurve_uv=pc,
-        element=ft,
-    )
-    real = ~degenerate
-    uses = np.bincount(loop.ravel(), minlength=len(edge_vertices))
-    return ShellDescription(
-        name=name,
-        vertices=vertices,
-        edge_vertices=edge_vertices,
-        edge_poles=edge_poles,
-        edge_weights=edge_weights,
-        blocks=(block,),
-        boundary_edges=np.nonzero((uses == 1) & real)[0],
-        edge_degenerate=degenerate,
-    )
+    isR = fq == 0
+    isB = ~isR
+    nR = int(isR.sum())
+    loop[isR] = np.stack([outer[isR], base_i + 3 * ft[isR] + s_corner[isR],
+                          base_d + sub[isR], base_c + sub[isR]], axis=1)
+    forward[isR] = np.stack([fwd[isR], np.ones(nR, bool), np.ones(nR, bool),
+                             np.zeros(nR, bool)], axis=1)
+    n3 = 3 * R
+    loop[isB] = np.stack([base_d + n3 + sub[isB], base_c + sub[isB],
+                          base_d + 2 * n3 + sub[isB], base_i + 3 * ft[isB] + r_corner[isB]],
+                         axis=1)
+    forward[isB] = np.stack([np.ones(nR, bool), np.ones(nR, bool), np.ones(nR, bool),
+                             np.zeros(nR, bool)], axis=1)
+    return FaceBlock(layout=BSplineLayout.bezier(DEG, DEG), poles=poles, weights=wts,
+                     loop_edges=loop, loop_forward=forward, pcurve_uv=_side_pcurves(forward),
+                     element=ft)
+
+
+def _own_side(top, s, t, l):
+    e = s.face_edges[t, l]
+    return top.side_id[e, np.where(top.ef[e, 0] == t, 0, 1)]
+
+
+def _planar_block(s, top, pl, d, cn, base_i) -> FaceBlock:
+    Tm = tri_to_tensor_matrix(4)
+    P = s.patches[pl] + d * cn[pl, 0][:, None, None, :]
+    poles = np.einsum("abn,tlnd->tlabd", Tm, P).reshape(-1, 5, 5, 3)
+    tt = np.repeat(pl, 3)
+    ll = np.tile(np.arange(3), len(pl))
+    fwd = s.face_edge_forward[tt, ll]
+    loop = np.stack([_own_side(top, s, tt, ll), base_i + 3 * tt + (ll + 2) % 3,
+                     base_i + 3 * tt + (ll + 1) % 3], axis=1)
+    forward = np.stack([fwd, np.ones_like(fwd), np.zeros_like(fwd)], axis=1)
+    p00, p10, p01 = [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]
+    uv_outer = np.where(fwd[:, None, None], [[p00, p10]], [[p10, p00]])
+    pc = np.stack([uv_outer, np.broadcast_to([p10, p01], (len(tt), 2, 2)),
+                   np.broadcast_to([p00, p01], (len(tt), 2, 2))], axis=1)
+    return FaceBlock(layout=BSplineLayout.bezier(4, 4), poles=poles, weights=None,
+                     loop_edges=loop, loop_forward=forward,
+                     pcurve_uv=np.ascontiguousarray(pc, dtype=float), element=tt)
+
+
+def _approx_block(s, top, part, base_i, base_d2) -> FaceBlock:
+    el = part.elements
+    A = len(el)
+    tt = np.repeat(el, 3)
+    ll = np.tile(np.arange(3), A)
+    fwd = s.face_edge_forward[tt, ll]
+    sub = 3 * np.repeat(np.arange(A), 3) + ll
+    loop = np.stack([_own_side(top, s, tt, ll), base_i + 3 * tt + (ll + 2) % 3,
+                     base_d2 + sub, base_i + 3 * tt + (ll + 1) % 3], axis=1)
+    forward = np.stack([fwd, np.ones_like(fwd), np.ones_like(fwd), np.zeros_like(fwd)],
+                       axis=1)
+    poles = part.faces.poles.reshape(-1, DEG + 1, DEG + 1, 3)
+    return FaceBlock(layout=BSplineLayout.bezier(DEG, DEG), poles=poles, weights=None,
+                     loop_edges=loop, loop_forward=forward, pcurve_uv=_side_pcurves(forward),
+                     element=tt)

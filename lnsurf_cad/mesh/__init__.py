@@ -35,7 +35,7 @@ from __future__ import annotations
 import os as os
 
 from .clean import CREASE_ANGLE as CREASE_ANGLE
-from .clean import clean_mesh, crease_edge_mask, wedges_of
+from .clean import clean_mesh, corner_wedges, crease_edge_mask, wedges_of
 from .model import Mesh
 from .normals import NOTE_ESTIMATED as NOTE_ESTIMATED
 from .normals import estimate_normals

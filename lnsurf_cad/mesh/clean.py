@@ -257,7 +257,9 @@ def _drop_faces(st: _Cleaning) -> None:
             st.notes.append(f"{n} {one if n == 1 else many} removed")
     drop = collapsed | flat | dup
     if drop.all():
-        raise _err(st.source, "mesh is empty: every face is degenerate")
+        why = "its corners coincide" if collapsed[0] else "zero area"
+        raise _err(st.source, f"mesh is empty: every face is degenerate ({st.where_face(0)}: "
+                   f"{why})")
     if drop.any():
         st.keep_faces(~drop)
 
@@ -410,21 +412,30 @@ def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: 
 
 
 def _join_close_normals(st: _Cleaning) -> None:
-    """Corners of one wedge whose given normals differ (by less than the smooth angle)
-    get their mean; the largest change is reported."""
+    """Every wedge whose corners do not all carry the same vector gets their mean, so that
+    the later stages see exactly one normal per wedge; the largest change is reported."""
     cn = st.corner_normals
-    acc = np.zeros((st.n_wedges, 3))
-    np.add.at(acc, st.wedge.ravel(), cn.reshape(-1, 3))
-    mean = _unit(acc)[st.wedge]
-    change = _norm(mean - cn)
-    moved = change > NORMAL_TOL
-    if not moved.any():
+    W = st.n_wedges
+    first = np.full(W, -1)
+    flat_w = st.wedge.ravel()
+    first[flat_w[::-1]] = np.arange(len(flat_w))[::-1]  # first corner of every wedge
+    ref = cn.reshape(-1, 3)[first][st.wedge]
+    differs = np.zeros(W, dtype=bool)
+    differs[st.wedge[(cn != ref).any(axis=2)]] = True
+    if not differs.any():
         return
-    st.corner_normals = np.where(moved[..., None], mean, cn)
-    n_v = len(np.unique(st.faces[moved]))
-    deg = np.degrees(2 * np.arcsin(np.clip(change.max() / 2, 0, 1)))
-    st.notes.append(f"normals changed: {_count(n_v, 'vertex')} whose normals differ by less "
-                    f"than the smooth angle got their mean (max change {deg:.3g}°)")
+    acc = np.zeros((W, 3))
+    np.add.at(acc, flat_w, cn.reshape(-1, 3))
+    mean = _unit(acc)[st.wedge]
+    sel = differs[st.wedge]
+    change = np.where(sel, _norm(mean - cn), 0.0)
+    st.corner_normals = np.where(sel[..., None], mean, cn)
+    moved = change > NORMAL_TOL
+    if moved.any():
+        n_v = len(np.unique(st.faces[moved]))
+        deg = np.degrees(2 * np.arcsin(np.clip(change.max() / 2, 0, 1)))
+        st.notes.append(f"normals changed: {_count(n_v, 'vertex')} whose normals differ by "
+                        f"less than the smooth angle got their mean (max change {deg:.3g}°)")
 
 
 def crease_edge_mask(faces: np.ndarray, wedge: np.ndarray) -> np.ndarray:
@@ -511,11 +522,16 @@ def _drop_unused(st: _Cleaning) -> None:
 def wedges_of(mesh: Mesh) -> tuple[np.ndarray, int]:
     """(F, 3) wedge of every corner of a cleaned mesh (corners of one vertex with the same
     normal, joined across edges) and the number of wedges."""
-    cn = mesh.face_corner_normals()
+    return corner_wedges(mesh.faces, mesh.face_corner_normals())
+
+
+def corner_wedges(faces: np.ndarray, corner_normals: np.ndarray) -> tuple[np.ndarray, int]:
+    """:func:`wedges_of` for plain arrays: faces (F, 3), corner normals (F, 3, 3)."""
+    cn = corner_normals
 
     def join(f1, k1, f2, k2):
         return _norm(cn[f1, k1] - cn[f2, k2]) <= NORMAL_TOL
 
-    labels, _ = _corner_graph(mesh.faces, join)
+    labels, _ = _corner_graph(faces, join)
     _, wedge = np.unique(labels, return_inverse=True)
     return wedge.reshape(-1, 3), int(wedge.max()) + 1

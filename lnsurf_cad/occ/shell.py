@@ -110,13 +110,16 @@ def _make_edges(
         wit = iter(np.asarray(desc.edge_weights, dtype=float).reshape(-1).tolist())
     starts = [v.Oriented(TopAbs_FORWARD) for v in verts]
     ends = [v.Oriented(TopAbs_REVERSED) for v in verts]
+    edge_tol = ([tol] * len(desc.edge_vertices) if desc.edge_tolerance is None else
+                np.maximum(np.asarray(desc.edge_tolerance, float) * 1.5, tol).tolist())
     edges = []
     degenerate = (
         [False] * len(desc.edge_vertices)
         if desc.edge_degenerate is None
         else np.asarray(desc.edge_degenerate, dtype=bool).tolist()
     )
-    for (a, b), deg in zip(desc.edge_vertices.tolist(), degenerate, strict=True):
+    for (a, b), deg, etol in zip(desc.edge_vertices.tolist(), degenerate, edge_tol,
+                                 strict=True):
         if deg:  # collapsed side (cone-apex-like): no 3D curve, pcurves only
             for _ in range(k + 1):
                 next(points)
@@ -139,7 +142,10 @@ def _make_edges(
                 weights.SetValue(i, w)
             curve = Geom_BSplineCurve(poles, weights, knots, mults, k)
         edge = TopoDS_Edge()
-        builder.MakeEdge(edge, curve, tol)
+        builder.MakeEdge(edge, curve, etol)
+        if etol > tol:  # the vertices must cover the edge's tolerance
+            builder.UpdateVertex(verts[a], etol)
+            builder.UpdateVertex(verts[b], etol)
         builder.Add(edge, starts[a])
         builder.Add(edge, ends[b])
         edges.append(edge)
@@ -205,7 +211,8 @@ def _make_faces(
     edges: list[TopoDS_Edge],
     pcurves: _PCurves,
     tol: float,
-    shell: TopoDS_Shell,
+    shells: list,
+    piece: list,
 ) -> None:
     nf, nu, nv = block.poles.shape[:3]
     n_loop = block.loop_edges.shape[1]
@@ -226,7 +233,7 @@ def _make_faces(
         strict=False,
     )
     reversed_edges = [e.Reversed() for e in edges]
-    for _ in range(nf):
+    for f in range(nf):
         surf = factory.make(points, weights)
         face = TopoDS_Face()
         builder.MakeFace(face, surf, loc, tol)
@@ -238,20 +245,23 @@ def _make_faces(
             builder.Add(wire, edge if forward else reversed_edges[e])
         wire.Closed(True)
         builder.Add(face, wire)
-        builder.Add(shell, face)
+        builder.Add(shells[piece[f]], face)
 
 
-def build_shell(desc: ShellDescription, tol: float | None = None) -> TopoDS_Shell:
+def build_shell(desc: ShellDescription, tol: float | None = None):
     """Build an OCCT shell whose topology and geometry are exactly those of ``desc``.
 
     Args:
         desc: kernel-neutral description of the shell (see :mod:`lnsurf_cad.faces`).
         tol: tolerance given to vertices, edges and faces; default
-            :func:`default_tolerance` (1e-7 × bounding-box diagonal).
+            :func:`default_tolerance` (1e-7 × bounding-box diagonal); edges with a
+            tolerance of their own (``desc.edge_tolerance``) get that.
 
     Returns:
         A ``TopoDS_Shell`` with one face per description face, in block order, sharing
-        edges and vertices as described; flagged closed if ``desc.is_closed``.
+        edges and vertices as described; flagged closed if ``desc.is_closed``.  A
+        description in several connected pieces (an offset whose sides separate along
+        creases) gives a ``TopoDS_Compound`` of one shell per piece.
 
     Raises:
         InputError: the description arrays are inconsistent.
@@ -262,19 +272,32 @@ def build_shell(desc: ShellDescription, tol: float | None = None) -> TopoDS_Shel
     builder = BRep_Builder()
     verts = _make_vertices(builder, np.asarray(desc.vertices, dtype=float), tol)
     edges = _make_edges(builder, desc, verts, tol)
-    shell = TopoDS_Shell()
-    builder.MakeShell(shell)
+    label, n = desc.face_components()
+    shells = [TopoDS_Shell() for _ in range(n)]
+    for sh in shells:
+        builder.MakeShell(sh)
     pcurves = _PCurves()
+    start = 0
     for block in desc.blocks:
-        _make_faces(builder, block, edges, pcurves, tol, shell)
+        _make_faces(builder, block, edges, pcurves, tol, shells,
+                    label[start : start + block.n_faces].tolist())
+        start += block.n_faces
     # Curves and pcurves share one parametrisation on [0, 1] by construction.
     for edge in edges:
         if BRep_Tool.Degenerated_s(edge):
             builder.Range(edge, 0.0, 1.0)
         builder.SameRange(edge, True)
         builder.SameParameter(edge, True)
-    shell.Closed(desc.is_closed)
-    return shell
+    if n == 1:
+        shells[0].Closed(desc.is_closed)
+        return shells[0]
+    from OCP.TopoDS import TopoDS_Compound
+
+    comp = TopoDS_Compound()
+    builder.MakeCompound(comp)
+    for sh in shells:
+        builder.Add(comp, sh)
+    return comp
 
 
 def polyhedral_volume(shape: TopoDS_Shape) -> tuple[float, float]:

@@ -1,0 +1,214 @@
+"""Approximate offsets of the elements without an exact rational one.
+
+Fallback elements (:mod:`.fallback`) are not LN patches, and parabolic LN elements have no
+Gramian ellipsoid (Section 5 needs linearly independent vertex normals), so their offsets
+x + d·N̂ are not rational.  Each of their sub-patches gets one polynomial face of bidegree
+(10, 10) -- the degree of the exact offsets, so that every edge of an offset body is a
+degree-10 Bézier curve -- over the unit square mapped onto the sub-patch's triangle by
+
+    (r, s, t) = ((1 − y)(1 − φ(x)), (1 − y) φ(x), y),
+
+with the side y = 1 collapsed to the element centre (as the exact offset faces).  φ is
+the identity, except on an outer edge shared with an element that has an exact offset:
+there φ is that element's reparametrisation of the edge (the quadratic rational map of
+its patch R, Jüttler–Sampoli (35)), so that the two faces use the same parameter along
+the shared edge and the exact edge curve can serve both (within the fit error).
+
+Fitting (least squares, constant matrices for all faces):
+
+* every boundary curve is fitted once -- an inner edge for both its sub-patches, an outer
+  edge for both elements on it -- with its end points exact (the offsets of the vertices
+  along their normals and of the element centre), so approximate faces meet exactly;
+* the interior poles are fitted with the boundary fixed.
+
+The error is measured against x + d·N̂ at random points of every face (the same
+parameters, so it bounds the distance between the two surfaces) and reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+from ..bernstein import bernstein_1d, derivative_matrices, idx, tri_basis
+
+DEG = 10
+IDENTITY_PHI = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])  # (ρ, σ): φ(x) = x
+_N_FIT = 2 * DEG + 3  # samples per direction
+_N_TEST = 8  # random test points per face and direction (measured error)
+
+
+def _unit(x):
+    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-300)
+
+
+def offset_points(patches: np.ndarray, rst: np.ndarray, distance: float) -> np.ndarray:
+    """x + d·N̂ of quartic sub-patches (P, 15, 3) at barycentrics shared by all (M, 3) or
+    per patch (P, M, 3)."""
+    D1, D2, _ = derivative_matrices(4)
+    d1 = np.einsum("ab,pbd->pad", D1, patches)
+    d2 = np.einsum("ab,pbd->pad", D2, patches)
+    if rst.ndim == 2:  # one basis for all patches: matrix products
+        B4, B3 = tri_basis(4, rst), tri_basis(3, rst)
+        x = np.matmul(B4, patches)
+        x1, x2 = np.matmul(B3, d1), np.matmul(B3, d2)
+    else:
+        B4, B3 = tri_basis(4, rst), tri_basis(3, rst)
+        x = np.einsum("pmn,pnd->pmd", B4, patches)
+        x1 = np.einsum("pmn,pnd->pmd", B3, d1)
+        x2 = np.einsum("pmn,pnd->pmd", B3, d2)
+    return x + distance * _unit(np.cross(x1, x2))
+
+
+def _samples(patches, x, y, phi_coeffs, distance):
+    """(A, L, M, 3) offset samples at the square points (x, y) (M,) of every face, with
+    the faces' outer-edge maps; faces with the identity map share one basis."""
+    Aq, L = patches.shape[:2]
+    flat_p = patches.reshape(Aq * L, 15, 3)
+    flat_phi = phi_coeffs.reshape(Aq * L, 3, 2)
+    ident = np.all(flat_phi == IDENTITY_PHI, axis=(1, 2))
+    out = np.empty((Aq * L, len(x), 3))
+    if ident.any():
+        out[ident] = offset_points(flat_p[ident], duffy_rst(x, y), distance)
+    if (~ident).any():
+        rst = duffy_rst(x, y, _phi(flat_phi[~ident], x))
+        out[~ident] = offset_points(flat_p[~ident], rst, distance)
+    return out.reshape(Aq, L, len(x), 3)
+
+
+def duffy_rst(x: np.ndarray, y: np.ndarray, phi: np.ndarray | None = None) -> np.ndarray:
+    """Barycentrics (..., 3) of the square points (x, y) with the outer-edge map φ(x)."""
+    p = x if phi is None else phi
+    p, y = np.broadcast_arrays(p, y)
+    return np.stack([(1 - y) * (1 - p), (1 - y) * p, y], axis=-1)
+
+
+@cache
+def _fit_matrices():
+    """Sample grid, tensor basis and the boundary / interior split (constant)."""
+    g = (np.arange(_N_FIT) + 0.5) / _N_FIT
+    g = np.concatenate([[0.0], g, [1.0]])
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    x, y = X.ravel(), Y.ravel()
+    Bx, By = bernstein_1d(DEG, x), bernstein_1d(DEG, y)
+    A = (Bx[:, :, None] * By[:, None, :]).reshape(len(x), -1)  # pole (i, j) = i*11 + j
+    n = DEG + 1
+    i, j = np.divmod(np.arange(n * n), n)
+    boundary = (i == 0) | (i == DEG) | (j == 0) | (j == DEG)
+    pinv_int = np.linalg.pinv(A[:, ~boundary])
+    return x, y, A, boundary, pinv_int
+
+
+@cache
+def _curve_fit_matrices():
+    g = np.linspace(0.0, 1.0, 2 * DEG + 3)
+    B = bernstein_1d(DEG, g)
+    return g, B, np.linalg.pinv(B[:, 1:-1])
+
+
+def fit_curve(samples: np.ndarray) -> np.ndarray:
+    """Degree-10 Bézier poles (P, 11, 3) through the end samples, least squares between;
+    samples (P, 2·DEG+3, 3) at the parameters of :func:`_curve_fit_matrices`."""
+    _g, B, pinv = _curve_fit_matrices()
+    poles = np.empty(samples.shape[:1] + (DEG + 1, 3))
+    poles[:, 0], poles[:, -1] = samples[:, 0], samples[:, -1]
+    rest = samples - B[:, 0, None] * poles[:, None, 0] - B[:, -1, None] * poles[:, None, -1]
+    poles[:, 1:-1] = np.matmul(pinv, rest)
+    return poles
+
+
+def curve_parameters() -> np.ndarray:
+    return _curve_fit_matrices()[0]
+
+
+@dataclass(frozen=True)
+class ApproxFaces:
+    """Approximate offset faces, one per sub-patch of the given elements.
+
+    Attributes:
+        elements: (A,) element indices.
+        poles: (A, 3, 11, 11, 3) tensor poles of sub-patch l's face (i along x, j along
+            y; row j = 10 collapsed to the centre).
+        error: (A, 3) measured max |face − (x + d·N̂)| at random points.
+    """
+
+    elements: np.ndarray
+    poles: np.ndarray
+    error: np.ndarray
+
+
+def fit_faces(patches: np.ndarray, distance: float, phi_coeffs: np.ndarray,
+              boundary: dict) -> ApproxFaces:
+    """Fit the faces of sub-patches with given boundary curves.
+
+    Args:
+        patches: (A, 3, 15, 3) quartic sub-patches.
+        distance: offset distance d.
+        phi_coeffs: (A, 3, 3, 2) outer-edge maps φ of every face, as quadratic rational
+            (ρ, σ) coefficients: φ = σ/(ρ+σ) with ρ, σ quadratic Bézier in x (the
+            identity is ρ = (1, ½, 0), σ = (0, ½, 1)).
+        boundary: ``outer`` (A, 3, 11, 3), ``inner_s`` (A, 3, 11, 3) (side x = 1, from the
+            s-vertex up to the centre), ``inner_r`` (A, 3, 11, 3) (side x = 0, from the
+            r-vertex up to the centre) and ``centre`` (A, 3).
+    """
+    x, y, A, bnd, pinv_int = _fit_matrices()
+    Aq, L = patches.shape[:2]
+    n = DEG + 1
+    P = np.zeros((Aq, L, n, n, 3))
+    P[:, :, :, 0] = boundary["outer"]
+    P[:, :, n - 1, :] = boundary["inner_s"]
+    P[:, :, 0, :] = boundary["inner_r"]
+    P[:, :, :, n - 1] = boundary["centre"][:, None, None, :]
+    samples = _samples(patches, x, y, phi_coeffs, distance)
+    flat = P.reshape(Aq, L, n * n, 3)
+    rest = samples - np.matmul(A[:, bnd], flat[:, :, bnd])
+    flat[:, :, ~bnd] = np.matmul(pinv_int, rest)
+    P = flat.reshape(Aq, L, n, n, 3)
+    return ApproxFaces(np.arange(Aq), P, _measure(patches, distance, phi_coeffs, P))
+
+
+def _phi(phi_coeffs, x):
+    """φ(x) = σ/(ρ + σ) of quadratic (ρ, σ) Bézier coefficients (..., 3, 2)."""
+    B2 = bernstein_1d(2, x)  # (M, 3)
+    rho = np.einsum("mk,...k->...m", B2, phi_coeffs[..., 0])
+    sig = np.einsum("mk,...k->...m", B2, phi_coeffs[..., 1])
+    return sig / (rho + sig)
+
+
+
+
+def _measure(patches, distance, phi_coeffs, P):
+    rng = np.random.default_rng(7)
+    xt, yt = rng.random(_N_TEST**2), rng.random(_N_TEST**2)
+    exact = _samples(patches, xt, yt, phi_coeffs, distance)
+    Bx, By = bernstein_1d(DEG, xt), bernstein_1d(DEG, yt)
+    T2 = (Bx[:, :, None] * By[:, None, :]).reshape(len(xt), -1)
+    n = DEG + 1
+    fit = np.matmul(T2, P.reshape(P.shape[:2] + (n * n, 3)))
+    return np.linalg.norm(fit - exact, axis=-1).max(axis=2)
+
+
+def centre_offsets(patches: np.ndarray, distance: float) -> np.ndarray:
+    """(A, 3) offset of every element centre (sub-patch 0's t-vertex)."""
+    return offset_points(patches[:, 0], np.array([[0.0, 0.0, 1.0]]), distance)[:, 0]
+
+
+def inner_edge_samples(patches: np.ndarray, distance: float, l: int) -> np.ndarray:
+    """(A, M, 3) offset samples of the inner edge r = 0 of sub-patch l, from its s-vertex
+    (y = 0) to the centre (y = 1) -- the x = 1 side of sub-patch l's face."""
+    g = curve_parameters()
+    return offset_points(patches[:, l], np.stack([0 * g, 1 - g, g], axis=1), distance)
+
+
+def outer_edge_samples(patches_l: np.ndarray, distance: float, phi_coeffs) -> np.ndarray:
+    """(A, M, 3) offset samples along the outer edges (r-vertex → s-vertex, parameter x
+    mapped by φ) of sub-patches (A, 15, 3)."""
+    g = curve_parameters()
+    samples = _samples(patches_l[:, None], g, np.zeros_like(g), phi_coeffs[:, None], distance)
+    return samples[:, 0]
+
+
+def centre_index() -> int:
+    return idx(4, 0, 0, 4)
