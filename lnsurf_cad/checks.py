@@ -61,7 +61,9 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
     x, n = _points_normals(P.reshape(-1, 15, 3), rst0)
     corner = surface.faces[:, [1, 2, 0]].ravel()
     interp = np.linalg.norm(x[:, 0] - surface.vertices[corner], axis=1).max() / size
-    nang = _angle(n[:, 0], surface.normals[corner]).max()
+    cn = surface.corner_normals[:, [1, 2, 0]].reshape(-1, 3)  # each side its own normal
+    cn = cn / np.linalg.norm(cn, axis=1, keepdims=True)
+    nang = _angle(n[:, 0], cn).max()
 
     u = (np.arange(samples_per_edge) + 0.5) / samples_per_edge
     g1, gap = 0.0, 0.0
@@ -70,6 +72,7 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
 
     ef = edge_face_table(surface.face_edges, len(surface.edges))
     both = (ef >= 0).all(axis=1)
+    crease = np.asarray(surface.crease_edges, bool)
     if both.any():
         e = np.nonzero(both)[0]
         sides = []
@@ -81,7 +84,9 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
             rst = np.stack([1 - uu, uu, np.zeros_like(uu)], axis=-1)
             sides.append(_points_normals(P[t, k], rst))
         gap = max(gap, np.linalg.norm(sides[0][0] - sides[1][0], axis=-1).max() / size)
-        g1 = max(g1, _angle(sides[0][1], sides[1][1]).max())
+        smooth = ~crease[e]  # creases are C0 by design (each side its own normal)
+        if smooth.any():
+            g1 = max(g1, _angle(sides[0][1][smooth], sides[1][1][smooth]).max())
     # inner edges: r = 0 of sub-patch l against s = 0 of sub-patch l+1
     for l in range(3):
         a = np.broadcast_to(np.stack([0 * u, 1 - u, u], axis=-1), (T, len(u), 3))
@@ -93,9 +98,12 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
     # LN property inside: derivative normal parallel to the linear field
     rng = np.random.default_rng(0)
     rs = rng.dirichlet(np.ones(3), size=16)
-    x1x2 = surface.surface_normal(rs)
-    N = surface.normal_field(rs)
-    ln = _angle(x1x2, N).max()
+    ex = np.asarray(surface.exact, bool)
+    ln = 0.0
+    if ex.any():  # only LN elements have a linear normal field
+        x1x2 = surface.surface_normal(rs)[ex]
+        N = surface.normal_field(rs)[ex]
+        ln = _angle(x1x2, N).max()
     return Exactness(float(interp), float(nang), float(g1), float(gap), float(ln), samples_per_edge)
 
 

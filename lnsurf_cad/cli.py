@@ -48,6 +48,20 @@ def _parser() -> argparse.ArgumentParser:
     )
     ip.add_argument("--allow-folds", action="store_true",
                     help="write the surface even if some elements stay folded (flagged)")
+    ip.add_argument("--strict-input", action="store_true",
+                    help="refuse the input instead of repairing it (duplicate or degenerate "
+                    "faces, vertices with several normals, non-manifold edges ...)")
+    ip.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
+                    help="meshes without normals: a dihedral angle above DEG is a crease "
+                    "(default 60)")
+    ip.add_argument("--no-fallback", action="store_true",
+                    help="LN elements only (the paper's scheme): triangles without a regular "
+                    "LN element are folded instead of getting a G1 fallback element")
+    ip.add_argument("--offset-tol", type=float, default=1e-6, metavar="REL",
+                    help="tolerance of the approximated offset faces, relative to the model "
+                    "size (default 1e-6); faces above it are counted in the summary")
+    ip.add_argument("--summary-json", metavar="FILE",
+                    help="also write the summary's figures as JSON to FILE")
     ip.add_argument("--no-repair", action="store_true",
                     help="use the paper's defaults only (no centre/length repair)")
     ip.add_argument("--schema", default="AP214", choices=["AP214", "AP242"],
@@ -117,7 +131,11 @@ def _interpolate(args) -> int:
     prog = _Progress(not args.quiet)
     try:
         t = time.perf_counter()
-        mesh = read_mesh(args.input)
+        from .mesh import CREASE_ANGLE
+
+        mesh = read_mesh(args.input, strict=args.strict_input,
+                         crease_angle=CREASE_ANGLE if args.crease_angle is None
+                         else args.crease_angle)
         times["read"] = time.perf_counter() - t
 
         def stage(name, f):
@@ -127,7 +145,7 @@ def _interpolate(args) -> int:
         surface = interpolate(mesh, method=args.method, repair=not args.no_repair,
                               allow_folds=args.allow_folds, progress=stage,
                               curvature_weights=not args.no_curvature_weights,
-                              merge_grids=not args.no_merge)
+                              merge_grids=not args.no_merge, fallback=not args.no_fallback)
         times["core"] = time.perf_counter() - t
         bodies = [surface.to_shell_description("base")]
         offsets = []
@@ -150,7 +168,7 @@ def _interpolate(args) -> int:
             size = surface.bbox_diagonal()
             for k, (d, _off, _desc, _err, si) in enumerate(offsets):
                 back = (None if len(si) else
-                        offset_backward_error(shapes[0][1], shapes[k + 1][1], d, size))
+                        offset_backward_error(bodies[0], bodies[k + 1], d, size))
                 offsets[k] = offsets[k] + (back,)
             times["backward check"] = time.perf_counter() - t
         prog("STEP", 0.85)
@@ -165,8 +183,22 @@ def _interpolate(args) -> int:
     finally:
         prog.close()
     ex, gaps = exactness(surface, bodies, args.method)
+    figs = None
+    if args.method == "ln":
+        from .summary import offset_figures, surface_figures
+
+        figs = surface_figures(mesh, surface, ex)
+        figs["offsets"] = [offset_figures(surface, o, args.offset_tol) for o in offsets]
+        figs["times"] = times
     if not args.quiet:
-        _summary(args, mesh, surface, bodies, offsets, ex, gaps, times)
+        _summary(args, mesh, surface, bodies, offsets, ex, gaps, times, figs)
+    if args.summary_json and figs is not None:
+        import json
+
+        from .atomic import atomic_output
+
+        with atomic_output(args.summary_json) as tmp, open(tmp, "w") as fh:
+            fh.write(json.dumps(figs, indent=1) + "\n")
     context = dict(mesh=mesh, surface=surface, bodies=bodies, offsets=offsets, exactness=ex,
                    edge_gaps=gaps, times=times)
     for hook in _extensions():
@@ -200,7 +232,7 @@ def exactness(surface, bodies, method: str):
     return measure_ln(surface), [shell_edge_gap(b) for b in bodies]
 
 
-def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times):
+def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times, figs=None):
     import numpy as np
 
     from .ln.surface import STATUS_NAMES
@@ -209,6 +241,12 @@ def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times):
     size = surface.bbox_diagonal()
     print(f"lnsurf-cad {__version__}: {args.input} -> {args.output}  (method {args.method})",
           file=out)
+    if figs is not None:
+        from .summary import summary_lines
+
+        for line in summary_lines(figs, figs["offsets"], bodies, gaps, times):
+            print(line, file=out)
+        return
     mesh_notes = tuple(mesh.notes)
     if args.method == "linnor":  # LINNOR takes the quads natively
         mesh_notes = tuple(n for n in mesh_notes if "quads split" not in n)

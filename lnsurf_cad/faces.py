@@ -68,6 +68,7 @@ class FaceBlock:
         loop_forward: (F, L) bool, True where the loop runs along the edge's direction.
         pcurve_uv: (F, L, 2, 2) uv of the edge's start and end vertex on that face.
         element: (F,) index of the mesh element (triangle/quad) each face comes from.
+        part: (F,) which sub-patch of its element the face covers (LN: 0..2), or None.
     """
 
     layout: BSplineLayout
@@ -77,10 +78,35 @@ class FaceBlock:
     loop_forward: np.ndarray
     pcurve_uv: np.ndarray
     element: np.ndarray
+    part: np.ndarray | None = None
 
     @property
     def n_faces(self) -> int:
         return int(self.poles.shape[0])
+
+
+@dataclass(frozen=True)
+class PlanarFace:
+    """A piece of a plane bounded by edges of the shell (several loops: holes).
+
+    Attributes:
+        origin: (3,) a point of the plane; axes: (2, 3) orthonormal (u, v) directions,
+            the face normal is u × v.
+        loops: tuple of (edges (L,), forward (L,)) -- the outer loop first, running
+            counter-clockwise in (u, v), then the holes (clockwise).  The pcurve of an
+            edge on the face is the edge's 3D curve in (u, v) coordinates (the curves lie
+            in the plane), with the same parameter.
+        element: (k,) mesh elements the face covers.
+    """
+
+    origin: np.ndarray
+    axes: np.ndarray
+    loops: tuple
+    element: np.ndarray
+
+    def to_uv(self, points: np.ndarray) -> np.ndarray:
+        """(..., 2) plane coordinates of 3D points (..., 3)."""
+        return (np.asarray(points, float) - self.origin) @ self.axes.T
 
 
 @dataclass(frozen=True)
@@ -100,6 +126,7 @@ class ShellDescription:
         edge_tolerance: (E,) or None: the distance within which the faces on an edge
             follow its curve (approximate faces next to exact ones); 0 or None: they
             share it exactly.
+        planar_faces: trimmed plane faces (after the blocks' faces).
     """
 
     name: str
@@ -111,10 +138,11 @@ class ShellDescription:
     boundary_edges: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     edge_degenerate: np.ndarray | None = None
     edge_tolerance: np.ndarray | None = None
+    planar_faces: tuple[PlanarFace, ...] = ()
 
     @property
     def n_faces(self) -> int:
-        return sum(b.n_faces for b in self.blocks)
+        return sum(b.n_faces for b in self.blocks) + len(self.planar_faces)
 
     @property
     def edge_degree(self) -> int:
@@ -142,6 +170,11 @@ class ShellDescription:
             rows.append(np.repeat(np.arange(start, start + F), L))
             cols.append(b.loop_edges.ravel())
             start += F
+        for pf in self.planar_faces:
+            e = np.concatenate([lp[0] for lp in pf.loops])
+            rows.append(np.full(len(e), start))
+            cols.append(e)
+            start += 1
         r, c = np.concatenate(rows), np.concatenate(cols)
         if self.edge_degenerate is not None:
             keep = ~np.asarray(self.edge_degenerate, bool)[c]
@@ -151,3 +184,48 @@ class ShellDescription:
         adj = inc @ inc.T
         n, label = connected_components(adj, directed=False)
         return label, int(n)
+
+
+def face_edge_uses(desc: ShellDescription) -> np.ndarray:
+    """(E,) how many face loops use each edge (blocks and planar faces)."""
+    used = [b.loop_edges.ravel() for b in desc.blocks]
+    used += [lp[0] for pf in desc.planar_faces for lp in pf.loops]
+    return np.bincount(np.concatenate(used), minlength=len(desc.edge_vertices))
+
+
+def compact(desc: ShellDescription) -> ShellDescription:
+    """The description without the vertices and edges no face uses (renumbered)."""
+    from dataclasses import replace
+
+    E = len(desc.edge_vertices)
+    uses = face_edge_uses(desc)
+    keep_e = uses > 0
+    if keep_e.all():
+        return desc
+    new_e = np.cumsum(keep_e) - 1
+    ev = desc.edge_vertices[keep_e]
+    keep_v = np.zeros(len(desc.vertices), dtype=bool)
+    keep_v[ev.ravel()] = True
+    new_v = np.cumsum(keep_v) - 1
+    blocks = tuple(replace(b, loop_edges=new_e[b.loop_edges]) for b in desc.blocks)
+    planar = tuple(replace(pf, loops=tuple((new_e[lp[0]], lp[1]) for lp in pf.loops))
+                   for pf in desc.planar_faces)
+    sel = lambda a: None if a is None else np.asarray(a)[keep_e]  # noqa: E731
+    boundary = np.nonzero(face_edge_uses(replace(
+        desc, blocks=blocks, planar_faces=planar, edge_vertices=new_v[ev],
+        edge_poles=desc.edge_poles[keep_e])) == 1)[0] if E else desc.boundary_edges
+    deg = sel(desc.edge_degenerate)
+    if deg is not None:
+        boundary = boundary[~deg[boundary]]
+    return replace(
+        desc,
+        vertices=desc.vertices[keep_v],
+        edge_vertices=new_v[ev],
+        edge_poles=desc.edge_poles[keep_e],
+        edge_weights=sel(desc.edge_weights),
+        edge_degenerate=deg,
+        edge_tolerance=sel(desc.edge_tolerance),
+        blocks=blocks,
+        planar_faces=planar,
+        boundary_edges=boundary,
+    )

@@ -373,7 +373,10 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         if np.any(cnt == 0):
             raise InputError(f"body {desc.name!r}: a face has only degenerate edges")
         loops.append((compact[le], fw, cnt, uv))
-    used = np.concatenate([le[np.arange(le.shape[1]) < c[:, None]] for le, _, c, _ in loops])
+    planar = [[(compact[np.asarray(ids)], np.asarray(fws, bool)) for ids, fws in pf.loops]
+              for pf in desc.planar_faces]
+    used = np.concatenate([le[np.arange(le.shape[1]) < c[:, None]] for le, _, c, _ in loops]
+                          + [lp[0] for pl in planar for lp in pl])
     uses = np.bincount(used, minlength=Ek)
     closed = bool(np.all(uses == 2))
     if np.any(uses > 2):
@@ -397,8 +400,17 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         b.update(uvp=ids.take(2 * n_oe), line=ids.take(n_oe), rep=ids.take(n_oe),
                  pc=ids.take(n_oe))
         blocks_ids.append(b)
+    n_pl_oe = sum(len(lp[0]) for pl in planar for lp in pl)
+    pl_ids = None
+    if planar:  # per face: plane, placement (4 ids), face; per loop: loop, bound; per
+        # oriented edge: edge, its pcurve (poles, curve, representation, PCURVE)
+        pl_ids = {"face": ids.take(len(planar)), "plane": ids.take(5 * len(planar)),
+                  "loop": ids.take(2 * sum(len(pl) for pl in planar)),
+                  "oe": ids.take(n_pl_oe), "pc": ids.take(n_pl_oe),
+                  "pcx": ids.take(n_pl_oe * (k + 3))}
     face_ids = np.concatenate([b["face"] + np.arange(blk.n_faces)
-                               for b, blk in zip(blocks_ids, desc.blocks, strict=True)])
+                               for b, blk in zip(blocks_ids, desc.blocks, strict=True)]
+                              + ([pl_ids["face"] + np.arange(len(planar))] if planar else []))
     label, n_pieces = desc.face_components()
     piece_shells = ids.take(n_pieces - 1) if n_pieces > 1 else None
     if extra is not None:  # faces from another writer: a second shell of this body
@@ -418,6 +430,10 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         for (le, _, c, _), lab in _block_labels(loops, label):
             m = np.arange(le.shape[1]) < c[:, None]
             edge_piece[le[m]] = np.repeat(lab, c)
+        n_blk = sum(len(lp[0]) for lp in loops)
+        for j, pl in enumerate(planar):
+            for lp in pl:
+                edge_piece[lp[0]] = label[n_blk + j]
         open_piece = np.bincount(edge_piece[uses != 2], minlength=n_pieces) > 0
         piece_closed = (~open_piece).tolist()
     else:
@@ -499,9 +515,10 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
     _emit(f, Ek, curves)
     # pcurves of each edge on its (one or two) faces, in the order of the oriented edges
     pc_edge = np.concatenate([le[np.arange(le.shape[1]) < c[:, None]]
-                              for le, _, c, _ in loops])
+                              for le, _, c, _ in loops] + [lp[0] for pl in planar for lp in pl])
     pc_ids = np.concatenate([b["pc"] + np.arange(int(c.sum()))
-                             for b, (_, _, c, _) in zip(blocks_ids, loops, strict=True)])
+                             for b, (_, _, c, _) in zip(blocks_ids, loops, strict=True)]
+                            + ([pl_ids["pc"] + np.arange(n_pl_oe)] if planar else []))
     order = np.argsort(pc_edge, kind="stable")
     first = np.searchsorted(pc_edge[order], np.arange(Ek))
     pc1 = pc_ids[order[first]]
@@ -530,10 +547,69 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
     for blk, (le, fw, cnt, uv), b in zip(desc.blocks, loops, blocks_ids, strict=True):
         _write_block(f, blk, le, fw, cnt, b, ec)
         _write_pcurves(f, le, cnt, uv, b, p + 15)
+    if planar:
+        _write_planar(f, desc, planar, kept_edges, pl_ids, ec, p + 15)
     if extra is not None:
         text, faces = extra.render(x_first)
         refs = ",".join(f"#{i}" for i in faces)
         f.write(f"#{x_shell}=OPEN_SHELL('',({refs}));\n{text}".encode("ascii"))
+
+
+def _write_planar(f: _Out, desc: ShellDescription, planar, kept_edges, ids: dict, ec: int,
+                  ctx2d: int) -> None:
+    """PLANE faces with their bounds and the exact pcurves of their edges (the 3D poles in
+    plane coordinates).  They are few: plain text building."""
+    k = desc.edge_degree
+    out = []
+    li = oi = 0
+    for j, (pf, pl) in enumerate(zip(desc.planar_faces, planar, strict=True)):
+        o = np.asarray(pf.origin, float)
+        u, v = np.asarray(pf.axes, float)
+        n = np.cross(u, v)
+        pid = ids["plane"] + 5 * j
+        out.append(f"#{pid + 1}=CARTESIAN_POINT('',({','.join(_real_str(o))}));")
+        out.append(f"#{pid + 2}=DIRECTION('',({','.join(_real_str(n))}));")
+        out.append(f"#{pid + 3}=DIRECTION('',({','.join(_real_str(u))}));")
+        out.append(f"#{pid + 4}=AXIS2_PLACEMENT_3D('',#{pid + 1},#{pid + 2},#{pid + 3});")
+        out.append(f"#{pid}=PLANE('',#{pid + 4});")
+        bounds = []
+        for m, (edges, fws) in enumerate(pl):
+            oes = []
+            for e, fw in zip(edges.tolist(), fws.tolist(), strict=True):
+                oe = ids["oe"] + oi
+                out.append(f"#{oe}=ORIENTED_EDGE('',*,*,#{ec + e},.{'T' if fw else 'F'}.);")
+                oes.append(f"#{oe}")
+                # the pcurve of this edge on the plane
+                full = kept_edges[e]
+                uvp = pf.to_uv(desc.edge_poles[full])
+                base = ids["pcx"] + oi * (k + 3)
+                for i, (a, b) in enumerate(uvp.tolist()):
+                    out.append(f"#{base + i}=CARTESIAN_POINT('',({_real_str([a])[0]},"
+                               f"{_real_str([b])[0]}));")
+                refs = ",".join(f"#{base + i}" for i in range(k + 1))
+                crv = base + k + 1
+                if desc.edge_weights is None:
+                    out.append(f"#{crv}=B_SPLINE_CURVE_WITH_KNOTS('',{k},({refs}),"
+                               f".UNSPECIFIED.,.F.,.F.,({k + 1},{k + 1}),(0.,1.),"
+                               ".PIECEWISE_BEZIER_KNOTS.);")
+                else:
+                    w = ",".join(_real_str(np.asarray(desc.edge_weights[full], float)))
+                    out.append(f"#{crv}=( BOUNDED_CURVE() B_SPLINE_CURVE({k},({refs}),"
+                               f".UNSPECIFIED.,.F.,.F.) B_SPLINE_CURVE_WITH_KNOTS(({k + 1},"
+                               f"{k + 1}),(0.,1.),.PIECEWISE_BEZIER_KNOTS.) CURVE() "
+                               f"GEOMETRIC_REPRESENTATION_ITEM() RATIONAL_B_SPLINE_CURVE(("
+                               f"{w})) REPRESENTATION_ITEM('') );")
+                out.append(f"#{crv + 1}=DEFINITIONAL_REPRESENTATION('',(#{crv}),#{ctx2d});")
+                out.append(f"#{ids['pc'] + oi}=PCURVE('',#{pid},#{crv + 1});")
+                oi += 1
+            loop = ids["loop"] + 2 * li
+            out.append(f"#{loop}=EDGE_LOOP('',({','.join(oes)}));")
+            kind = "FACE_OUTER_BOUND" if m == 0 else "FACE_BOUND"
+            out.append(f"#{loop + 1}={kind}('',#{loop},.T.);")
+            bounds.append(f"#{loop + 1}")
+            li += 1
+        out.append(f"#{ids['face'] + j}=ADVANCED_FACE('',({','.join(bounds)}),#{pid},.T.);")
+    f.write(("\n".join(out) + "\n").encode("ascii"))
 
 
 def _write_pcurves(f: _Out, le: np.ndarray, cnt: np.ndarray, uv: np.ndarray,

@@ -124,11 +124,11 @@ def test_backward_error_by_occt_projection(octant):
 
     s = octant
     size = s.bbox_diagonal()
-    base = build_shell(s.to_shell_description())
+    base = s.to_shell_description()
     fam = offset_family(s)
     for d in (0.03 * size, -0.02 * size):
-        off = build_shell(fam.at(d).to_shell_description())
+        off = fam.at(d).to_shell_description()
         assert offset_backward_error(base, off, d, size, samples=100) <= 1e-9
     # a wrong distance is caught: the measurement can fail
-    off = build_shell(fam.at(0.03 * size).to_shell_description())
+    off = fam.at(0.03 * size).to_shell_description()
     assert offset_backward_error(base, off, 0.031 * size, size, samples=20) > 1e-4

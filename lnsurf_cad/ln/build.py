@@ -41,12 +41,14 @@ from .bisect import bisect_elements
 from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
 from .flips import delaunay_flips
+from .planar import find_regions
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
 from .surface import (
     BAD_STATUS,
     FAILED,
     FALLBACK,
     FOLDED,
+    PLANAR_REGION,
     REGULAR,
     REPAIRED_CENTRE,
     REPAIRED_LENGTHS,
@@ -154,11 +156,14 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     """
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
     flips = inserted = 0
+    n_input = len(mesh.vertices)
     if fallback:
         mesh, flips = _planar_flips(mesh)
     for split_round in range(SPLIT_ROUNDS + 1):
         st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
-        bad = np.nonzero(np.isin(out.status, BAD_STATUS))[0]
+        region, regions, rejected = (_planar_regions(st) if fallback else
+                                     (np.full(len(st.faces), -1), [], 0))
+        bad = np.nonzero(np.isin(out.status, BAD_STATUS) & (region < 0))[0]
         if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS:
             break
         report(f"inserting vertices ({split_round + 1})", 0.8)
@@ -166,7 +171,16 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         if n == 0:
             break
         inserted += n
+    in_region = region >= 0
+    out.status[in_region] = PLANAR_REGION
+    exact = exact | in_region
+    out.pn[in_region] = st.cn[in_region][:, :1, None, :]
     notes = _notes(st, out, exact, counts, fb)
+    if len(regions):
+        notes.insert(0, f"{len(regions)} planar region(s) of {int(in_region.sum())} elements "
+                        "written as trimmed plane faces (exact)"
+                        + (f"; {rejected} left as elements (their boundary crosses itself)"
+                           if rejected else ""))
     if inserted:
         notes.insert(0, f"{inserted} vertices inserted (longest-edge bisection of elements "
                         "that folded; the input vertices and normals are kept)")
@@ -181,6 +195,13 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         patches=out.patches, patch_normals=out.pn, status=out.status, ln_residual=out.resid,
         jacobian_min=out.jmin, notes=tuple(notes), corner_normals=st.cn, exact=exact,
         edge_kind=st.kind.copy(),
+        region=region, regions=tuple(regions),
+        info=dict(input_vertices=n_input, inserted_vertices=inserted, flipped_edges=flips,
+                  ln_not_regular_by_default=counts["default_bad"],
+                  repaired_centre=counts["centre"], repaired_lengths=counts["lengths"],
+                  fallback_without_ln_edges=int(np.count_nonzero(
+                      ~st.ln_ok & (out.status == FALLBACK))),
+                  demoted=fb.get("demoted", 0)),
     )
     if len(bad) and not allow_folds:
         raise ConstructionError(_bad_message(surface, bad), elements=bad)
@@ -212,6 +233,12 @@ def _build_once(mesh, fallback: bool, repair: bool, report):
     if fallback:
         exact |= _planar_fallback(st, out)
     return st, out, exact, counts, fb
+
+
+def _planar_regions(st: _State):
+    """Planar regions of the current build (:mod:`.planar`)."""
+    return find_regions(st.V, st.faces, st.cn, st.face_edges, st.forward, st.edges, st.ef,
+                        st.crease, st.cubics)
 
 
 def _planar_flips(mesh):
@@ -289,12 +316,19 @@ def _fallback_stage(st: _State, out: _Elements) -> dict:
         ref = reference_normals(p, st.cn[tris])
         status_p, jmin = certify_fallback(p, ref)
         regular = (status_p == 0).all(axis=1)
-        if not regular.all():  # folded: better ribbons along their edges
-            bad = np.nonzero(~regular)[0]
-            if repair_ribbons(W, fixed, fields, st.cn[tris], bad):
-                p[bad] = complete(W[bad], fixed[bad])
-                ref[bad] = reference_normals(p[bad], st.cn[tris[bad]])
-                status_p[bad], jmin[bad] = certify_fallback(p[bad], ref[bad])
+        if not regular.all():  # folded: better ribbons along their edges, then a centre
+            bad = np.nonzero(~regular)[0]  # that turns like the boundary
+            repair_ribbons(W, fixed, fields, st.cn[tris], bad)
+            for centred in (False, True):
+                bad = np.nonzero(~regular)[0]
+                if len(bad) == 0:
+                    break
+                p2 = complete(W[bad], fixed[bad], np.full(len(bad), centred))
+                r2 = reference_normals(p2, st.cn[tris[bad]])
+                s2, j2 = certify_fallback(p2, r2)
+                ok = (s2 == 0).all(axis=1) | (not centred)
+                p[bad[ok]], ref[bad[ok]], status_p[bad[ok]], jmin[bad[ok]] = (
+                    p2[ok], r2[ok], s2[ok], j2[ok])
                 regular = (status_p == 0).all(axis=1)
         out.patches[tris], out.pn[tris], out.jmin[tris] = p, ref, jmin
         out.resid[tris] = np.inf

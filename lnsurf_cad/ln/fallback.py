@@ -215,8 +215,14 @@ def twists(W, fixed, l):
                      W[:, _unk(l, 1, 2, 1)] - fixed[:, _fix(l, 2, 2)]], axis=1)
 
 
-def complete(W: np.ndarray, fixed: np.ndarray) -> np.ndarray:
-    """Steps 3–4: the rest of the element from its first rows; (T, 3, 15, 3) patches."""
+def complete(W: np.ndarray, fixed: np.ndarray, centred: np.ndarray | None = None) -> np.ndarray:
+    """Steps 3–4: the rest of the element from its first rows; (T, 3, 15, 3) patches.
+
+    ``centred`` (T,) bool selects elements whose three free points are not chosen by the
+    fairness (33) but put halfway between the second inner-edge points and their centroid
+    (F_l = (b_l + b̄)/2, so the centre is b̄): the centre then turns like the boundary,
+    which keeps thin elements from folding there (the fair choice can turn it over).
+    """
     tb = tables()
     W = W.copy()
     for l in range(3):
@@ -229,6 +235,9 @@ def complete(W: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     A = Lf.T @ H @ Lf  # (3, 3), constant
     g = np.einsum("ij,tjd->tid", Lf.T @ H, U0) + np.einsum("ij,tjd->tid", Lf.T @ Hf, fixed)
     F = -np.einsum("ij,tjd->tid", np.linalg.inv(A), g)
+    if centred is not None and centred.any():
+        b2 = np.stack([W[centred, _unk(l, 0, 2, 2)] for l in range(3)], axis=1)
+        F[centred] = 0.5 * (b2 + b2.mean(axis=1, keepdims=True))
     U = U0 + np.einsum("ij,tjd->tid", Lf, F)
     return np.concatenate([U, fixed], axis=1)[:, tb.gather]  # (T, 3, 15, 3)
 

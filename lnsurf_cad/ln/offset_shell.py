@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bernstein import elevate_curve, idx, tri_to_tensor_matrix
-from ..faces import BSplineLayout, FaceBlock, ShellDescription
+from ..faces import BSplineLayout, FaceBlock, ShellDescription, compact
 from . import offset_approx as oa
 from .offset import DEG, duffy_matrix
 
@@ -377,13 +377,26 @@ def offset_shell_description(off, name: str) -> ShellDescription:
     blocks = []
     if R:
         blocks.append(_rational_block(off, top, base_i, base_c, base_d))
-    if len(pl):
-        blocks.append(_planar_block(s, top, pl, d, cn, base_i))
+    region = np.asarray(s.region)
+    pl_el = pl[region[pl] < 0]  # planar elements outside planar regions: their own faces
+    if len(pl_el):
+        blocks.append(_planar_block(s, top, pl_el, d, cn, base_i))
     if A:
         blocks.append(_approx_block(s, top, part, base_i, base_d2))
-    used = np.concatenate([b.loop_edges.ravel() for b in blocks])
+    planar_faces = ()
+    if len(s.regions):
+        from .shell import planar_region_faces
+
+        def edge_id(ids, elements, top=top, region=region):
+            r = region[elements[0]]
+            side = np.where(region[np.maximum(top.ef[ids, 0], 0)] == r, 0, 1)
+            return top.side_id[ids, side]
+
+        planar_faces = planar_region_faces(s, d, edge_id)
+    used = np.concatenate([b.loop_edges.ravel() for b in blocks]
+                          + [lp[0] for pf in planar_faces for lp in pf.loops])
     uses = np.bincount(used, minlength=n_edges)
-    return ShellDescription(
+    desc = ShellDescription(
         name=name,
         vertices=vertices,
         edge_vertices=ev,
@@ -393,7 +406,9 @@ def offset_shell_description(off, name: str) -> ShellDescription:
         boundary_edges=np.nonzero((uses == 1) & ~degenerate)[0],
         edge_degenerate=degenerate,
         edge_tolerance=tolerance if tolerance.any() else None,
+        planar_faces=planar_faces,
     )
+    return compact(desc)
 
 
 def _side_pcurves(forward: np.ndarray) -> np.ndarray:
@@ -444,7 +459,7 @@ def _rational_block(off, top, base_i, base_c, base_d) -> FaceBlock:
                              np.zeros(nR, bool)], axis=1)
     return FaceBlock(layout=BSplineLayout.bezier(DEG, DEG), poles=poles, weights=wts,
                      loop_edges=loop, loop_forward=forward, pcurve_uv=_side_pcurves(forward),
-                     element=ft)
+                     element=ft, part=fl)
 
 
 def _own_side(top, s, t, l):
@@ -468,7 +483,7 @@ def _planar_block(s, top, pl, d, cn, base_i) -> FaceBlock:
                    np.broadcast_to([p00, p01], (len(tt), 2, 2))], axis=1)
     return FaceBlock(layout=BSplineLayout.bezier(4, 4), poles=poles, weights=None,
                      loop_edges=loop, loop_forward=forward,
-                     pcurve_uv=np.ascontiguousarray(pc, dtype=float), element=tt)
+                     pcurve_uv=np.ascontiguousarray(pc, dtype=float), element=tt, part=ll)
 
 
 def _approx_block(s, top, part, base_i, base_d2) -> FaceBlock:
@@ -485,4 +500,4 @@ def _approx_block(s, top, part, base_i, base_d2) -> FaceBlock:
     poles = part.faces.poles.reshape(-1, DEG + 1, DEG + 1, 3)
     return FaceBlock(layout=BSplineLayout.bezier(DEG, DEG), poles=poles, weights=None,
                      loop_edges=loop, loop_forward=forward, pcurve_uv=_side_pcurves(forward),
-                     element=tt)
+                     element=tt, part=ll)

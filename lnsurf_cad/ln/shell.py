@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..bernstein import elevate_curve, idx, tri_to_tensor_matrix
-from ..faces import BSplineLayout, FaceBlock, ShellDescription
+from ..faces import BSplineLayout, FaceBlock, PlanarFace, ShellDescription, compact
 
 
 def ln_shell_description(surface, name: str = "base") -> ShellDescription:
@@ -70,9 +70,20 @@ def ln_shell_description(surface, name: str = "base") -> ShellDescription:
         loop_forward=loop_forward,
         pcurve_uv=np.ascontiguousarray(pcurve_uv, dtype=float),
         element=tt,
+        part=ll,
     )
-    uses = np.bincount(loop_edges.ravel(), minlength=len(edge_vertices))
-    return ShellDescription(
+    planar = planar_region_faces(surface)
+    if planar:  # the elements of planar regions are not written: one plane face each
+        from dataclasses import replace
+
+        keep = np.asarray(surface.region)[tt] < 0
+        block = replace(block, poles=block.poles[keep], loop_edges=block.loop_edges[keep],
+                        loop_forward=block.loop_forward[keep],
+                        pcurve_uv=block.pcurve_uv[keep], element=block.element[keep],
+                        part=block.part[keep])
+    uses = np.bincount(np.concatenate([block.loop_edges.ravel()] + [
+        lp[0] for pf in planar for lp in pf.loops]), minlength=len(edge_vertices))
+    desc = ShellDescription(
         name=name,
         vertices=vertices,
         edge_vertices=edge_vertices,
@@ -80,4 +91,21 @@ def ln_shell_description(surface, name: str = "base") -> ShellDescription:
         edge_weights=None,
         blocks=(block,),
         boundary_edges=np.nonzero(uses == 1)[0],
+        planar_faces=planar,
     )
+    return compact(desc) if planar else desc
+
+
+def planar_region_faces(surface, distance: float = 0.0, edge_id=None) -> tuple:
+    """One :class:`~lnsurf_cad.faces.PlanarFace` per planar region of the surface, moved
+    by ``distance`` along its normal (offsets); ``edge_id(e, element)`` maps a mesh edge
+    to the description's edge (default: the mesh edge index)."""
+    out = []
+    for reg in surface.regions:
+        loops = []
+        for ids, fws in reg.loops:
+            e = ids if edge_id is None else edge_id(ids, reg.elements)
+            loops.append((np.asarray(e, np.int64), np.asarray(fws, bool)))
+        out.append(PlanarFace(origin=reg.origin + distance * reg.normal, axes=reg.axes,
+                              loops=tuple(loops), element=reg.elements))
+    return tuple(out)

@@ -16,9 +16,10 @@ FOLDED = 3  # a sub-patch folds (J < 0 somewhere), not repaired
 UNDECIDED = 4  # certificate inconclusive after subdivision
 FAILED = 5  # the linear system had no consistent solution (degenerate data)
 FALLBACK = 6  # certified regular G¹ fallback element (not LN: approximate offset)
+PLANAR_REGION = 7  # inside a planar region, written as one trimmed plane face (exact)
 
-#: statuses of certified regular elements (LN or fallback)
-GOOD_STATUS = (REGULAR, REPAIRED_CENTRE, REPAIRED_LENGTHS, FALLBACK)
+#: statuses of certified regular elements (LN or fallback) and of planar regions
+GOOD_STATUS = (REGULAR, REPAIRED_CENTRE, REPAIRED_LENGTHS, FALLBACK, PLANAR_REGION)
 #: statuses of elements that are not certified regular
 BAD_STATUS = (FOLDED, UNDECIDED, FAILED)
 
@@ -30,6 +31,7 @@ STATUS_NAMES = {
     UNDECIDED: "undecided",
     FAILED: "failed",
     FALLBACK: "fallback (G1, not LN)",
+    PLANAR_REGION: "in a planar region (one trimmed plane face)",
 }
 
 
@@ -67,6 +69,11 @@ class LNSurface:
             whose ``patch_normals`` are only the reference field of their certificate).
         edge_kind: (E,) kind of each edge curve (:mod:`lnsurf_cad.ln.edges`: LN,
             HERMITE, CREASE), or None (all LN).
+        info: counts of the build for summaries (``input_vertices``: the vertices of the
+            input come first, inserted ones after; ``inserted_vertices``,
+            ``flipped_edges``, repairs).
+        region: (T,) planar region of every element (-1: none); regions: the
+            :class:`~lnsurf_cad.ln.planar.PlanarRegion` s, each written as one plane face.
     """
 
     vertices: np.ndarray
@@ -87,8 +94,13 @@ class LNSurface:
     corner_normals: np.ndarray | None = None
     exact: np.ndarray | None = None
     edge_kind: np.ndarray | None = None
+    info: dict = field(default_factory=dict)
+    region: np.ndarray | None = None
+    regions: tuple = ()
 
     def __post_init__(self):
+        if self.region is None:
+            object.__setattr__(self, "region", np.full(len(self.faces), -1, dtype=np.int64))
         if self.corner_normals is None:
             object.__setattr__(self, "corner_normals", self.normals[self.faces])
         if self.exact is None:

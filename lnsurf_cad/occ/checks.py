@@ -68,6 +68,20 @@ def _check_block(desc: ShellDescription, b: int, block: FaceBlock) -> None:
         raise InputError(f"{where}: the pcurves of element {el} do not form a closed loop")
 
 
+def _check_planar(desc: ShellDescription, k: int, pf) -> None:
+    """Loops of a planar face: closed chains of existing edges."""
+    where = f"shell {desc.name!r}, planar face {k}"
+    ne = len(desc.edge_vertices)
+    for ids, fw in pf.loops:
+        if len(ids) == 0 or ids.min() < 0 or ids.max() >= ne:
+            raise InputError(f"{where}: a loop refers to missing edges")
+        ev = desc.edge_vertices[ids]
+        start = np.where(fw, ev[:, 0], ev[:, 1])
+        end = np.where(fw, ev[:, 1], ev[:, 0])
+        if not np.array_equal(end, np.roll(start, -1)):
+            raise InputError(f"{where}: a loop is not closed")
+
+
 def check_description(desc: ShellDescription) -> None:
     """Check array shapes, indices, weights, loops and boundary edges of ``desc``.
 
@@ -104,6 +118,10 @@ def check_description(desc: ShellDescription) -> None:
     uses = np.zeros(ne, dtype=np.int64)
     for block in desc.blocks:
         uses += np.bincount(block.loop_edges.reshape(-1), minlength=ne)
+    for k, pf in enumerate(desc.planar_faces):
+        _check_planar(desc, k, pf)
+        for ids, _fw in pf.loops:
+            uses += np.bincount(ids, minlength=ne)
     if np.any(uses > 2):
         raise InputError(f"{where}: edge {_first(uses > 2)} is used by more than two faces")
     real = (

@@ -8,50 +8,55 @@ be |d|.  Nothing of the core's offset formula is used, so this checks the whole 
 from __future__ import annotations
 
 import numpy as np
-from OCP.BRep import BRep_Tool
 from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
 from OCP.gp import gp_Pnt
-from OCP.TopAbs import TopAbs_FACE
-from OCP.TopExp import TopExp_Explorer
-from OCP.TopoDS import TopoDS
 
 
-def _faces(shape):
-    out = []
-    exp = TopExp_Explorer(shape, TopAbs_FACE)
-    while exp.More():
-        out.append(BRep_Tool.Surface_s(TopoDS.Face_s(exp.Current())))
-        exp.Next()
-    return out
+def _face_surface(block, f):
+    from .shell import make_bspline_surface
+
+    w = None if block.weights is None else block.weights[f]
+    return make_bspline_surface(block.poles[f], w, block.layout)
 
 
-def offset_backward_error(base_shape, offset_shape, distance: float, size: float,
+def offset_backward_error(base_desc, offset_desc, distance: float, size: float,
                           samples: int = 200, seed: int = 0) -> float:
     """Max | dist(offset point, base) - |d| | / size over sampled offset points.
 
     Args:
-        base_shape: OCCT shell of the LN base (one face per sub-patch, element order).
-        offset_shape: OCCT shell of its offset (two faces per sub-patch, same order).
+        base_desc: shell description of the LN base (one face per sub-patch, element
+            order, :mod:`lnsurf_cad.ln.shell`).
+        offset_desc: description of its offset; every face names its element and
+            sub-patch (``FaceBlock.element``, ``FaceBlock.part``).
         distance: the offset distance d.
         size: model size for the relative figure.
         samples: number of offset points.
 
     Returns:
-        The maximum relative deviation; points whose projection falls outside the base
-        sub-patch's triangle (u, v >= 0, u + v <= 1) are skipped.
+        The maximum relative deviation.  The points are evaluated by OCCT on the offset
+        faces (inside their trims) and projected by OCCT onto the base sub-patch they come
+        from; projections outside that sub-patch's triangle are skipped.
     """
-    base = _faces(base_shape)
-    off = _faces(offset_shape)
-    if len(off) != 2 * len(base) or not base:
-        raise ValueError("offset shell does not match its base (2 faces per sub-patch)")
+    (base_block,) = base_desc.blocks
     rng = np.random.default_rng(seed)
-    picks = rng.integers(0, len(off), size=samples)
+    sizes = np.array([b.n_faces for b in offset_desc.blocks])
+    if sizes.sum() == 0 or base_block.n_faces == 0:
+        raise ValueError("offset or base without faces")
+    picks = rng.integers(0, sizes.sum(), size=samples)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
     xy = rng.random((samples, 2)) * 0.9 + 0.05
     worst = 0.0
     p = gp_Pnt()
-    for f, (x, y) in zip(picks.tolist(), xy.tolist(), strict=True):
-        off[f].D0(x, y, p)
-        proj = GeomAPI_ProjectPointOnSurf(p, base[f // 2])
+    for g, (x, y) in zip(picks.tolist(), xy.tolist(), strict=True):
+        b = int(np.searchsorted(starts, g, side="right") - 1)
+        blk = offset_desc.blocks[b]
+        f = g - starts[b]
+        trimmed = blk.layout.degree_u == 4  # the translated planar faces: u + v <= 1
+        if trimmed and x + y > 1:
+            x, y = 1 - x, 1 - y
+        _face_surface(blk, f).D0(x, y, p)
+        base_face = 3 * int(blk.element[f]) + int(blk.part[f])
+        proj = GeomAPI_ProjectPointOnSurf(p, _face_surface(base_block, base_face))
         if proj.NbPoints() == 0:
             continue
         u, v = proj.LowerDistanceParameters()

@@ -248,6 +248,41 @@ def _make_faces(
         builder.Add(shells[piece[f]], face)
 
 
+def _planar_face(builder: BRep_Builder, desc: ShellDescription, pf, edges, tol: float):
+    """A ``Geom_Plane`` face bounded by its loops; each edge gets its exact pcurve on the
+    plane (the 3D curve's poles in plane coordinates, same weights and parameter)."""
+    from OCP.Geom import Geom_Plane
+    from OCP.gp import gp_Ax3, gp_Dir
+
+    o, (u, v) = np.asarray(pf.origin, float), np.asarray(pf.axes, float)
+    n = np.cross(u, v)
+    plane = Geom_Plane(gp_Ax3(gp_Pnt(*o), gp_Dir(*n), gp_Dir(*u)))
+    face = TopoDS_Face()
+    builder.MakeFace(face, plane, tol)
+    k = desc.edge_degree
+    knots, mults = _real_array([0.0, 1.0]), _int_array([k + 1, k + 1])
+    for ids, fws in pf.loops:
+        wire = TopoDS_Wire()
+        builder.MakeWire(wire)
+        for e, fw in zip(np.asarray(ids).tolist(), np.asarray(fws).tolist(), strict=True):
+            uvp = pf.to_uv(desc.edge_poles[e])
+            arr = TColgp_Array1OfPnt2d(1, k + 1)
+            for i, (a, b) in enumerate(uvp.tolist(), 1):
+                arr.SetValue(i, gp_Pnt2d(a, b))
+            if desc.edge_weights is None:
+                c2 = Geom2d_BSplineCurve(arr, knots, mults, k)
+            else:
+                w = TColStd_Array1OfReal(1, k + 1)
+                for i, x in enumerate(np.asarray(desc.edge_weights[e], float).tolist(), 1):
+                    w.SetValue(i, x)
+                c2 = Geom2d_BSplineCurve(arr, w, knots, mults, k)
+            builder.UpdateEdge(edges[e], c2, face, tol)
+            builder.Add(wire, edges[e] if fw else edges[e].Reversed())
+        wire.Closed(True)
+        builder.Add(face, wire)
+    return face
+
+
 def build_shell(desc: ShellDescription, tol: float | None = None):
     """Build an OCCT shell whose topology and geometry are exactly those of ``desc``.
 
@@ -282,6 +317,9 @@ def build_shell(desc: ShellDescription, tol: float | None = None):
         _make_faces(builder, block, edges, pcurves, tol, shells,
                     label[start : start + block.n_faces].tolist())
         start += block.n_faces
+    for pf in desc.planar_faces:
+        builder.Add(shells[int(label[start])], _planar_face(builder, desc, pf, edges, tol))
+        start += 1
     # Curves and pcurves share one parametrisation on [0, 1] by construction.
     for edge in edges:
         if BRep_Tool.Degenerated_s(edge):

@@ -1,0 +1,153 @@
+"""The figures of an interpolation, for the command line's summary, ``--summary-json`` and
+scripts: what was repaired, how much of the surface is exact, what was measured.
+
+:func:`surface_figures` and :func:`offset_figures` return plain dicts (JSON-ready);
+:func:`summary_lines` turns them into the summary the command line prints.  The first line
+says whether the result can be used as it is: ``ok``, or what is wrong with it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .ln.surface import BAD_STATUS, FALLBACK, STATUS_NAMES
+
+
+def surface_figures(mesh, surface, exactness=None) -> dict:
+    """Figures of an LN surface built from ``mesh`` (``exactness``: from
+    :func:`lnsurf_cad.checks.measure_ln`)."""
+    info = dict(getattr(surface, "info", {}) or {})
+    status = np.asarray(surface.status)
+    areas = surface.element_areas()
+    total = float(areas.sum()) or 1.0
+    exact = np.asarray(surface.exact, bool)
+    bad = np.isin(status, BAD_STATUS)
+    counts = np.bincount(status, minlength=len(STATUS_NAMES))
+    kinds = np.bincount(np.asarray(surface.edge_kind), minlength=3)
+    figs = {
+        "input": {
+            "file": str(mesh.source),
+            "vertices": int(info.get("input_vertices", mesh.n_vertices)),
+            "triangles": int(mesh.n_faces),
+            "normals": "estimated" if mesh.normals_estimated else "given",
+            "model_size": float(surface.bbox_diagonal()),
+        },
+        "cleaning": list(mesh.notes),
+        "creases": {"edges": int(kinds[2]),
+                    "vertices": int(_crease_vertices(surface))},
+        "elements": {
+            "total": int(surface.n_elements),
+            "ln": int(np.count_nonzero(exact)),
+            "fallback": int(counts[FALLBACK]),
+            "not_regular": int(bad.sum()),
+            "by_status": {STATUS_NAMES[k]: int(c) for k, c in enumerate(counts) if c},
+            "exact_area_share": float(areas[exact].sum() / total),
+        },
+        "edges": {"ln": int(kinds[0]), "hermite": int(kinds[1]), "crease": int(kinds[2])},
+        "inserted_vertices": int(info.get("inserted_vertices", 0)),
+        "flipped_edges": int(info.get("flipped_edges", 0)),
+        "notes": list(surface.notes),
+    }
+    if exactness is not None:
+        figs["exactness"] = {
+            "interpolation_error": float(exactness.interpolation_error),
+            "normal_angle": float(exactness.normal_angle),
+            "g1_angle": float(exactness.g1_angle),
+            "position_gap": float(exactness.position_gap),
+            "ln_angle": float(exactness.ln_angle),
+        }
+    figs["status"] = _status(figs)
+    return figs
+
+
+def _crease_vertices(surface) -> int:
+    e = np.asarray(surface.edge_kind) == 2
+    return len(np.unique(surface.edges[e])) if e.any() else 0
+
+
+def _status(figs) -> str:
+    bad = figs["elements"]["not_regular"]
+    if bad:
+        return (f"NOT REGULAR: {bad} element(s) fold or are undecided (written because of "
+                "--allow-folds); the surface is not usable as it is there")
+    return "ok"
+
+
+def offset_figures(surface, item, offset_tol: float) -> dict:
+    """Figures of one offset of the command line (d, LNOffset, description, forward error,
+    self-intersecting elements[, backward error])."""
+    from .ln.offset_shell import approximate_part
+
+    d, off, desc, err, si, *back = item
+    fam = off.family
+    areas = surface.element_areas()
+    exact = np.zeros(surface.n_elements, dtype=bool)
+    exact[fam.rational] = True
+    exact |= fam.planar
+    part = approximate_part(off)
+    size = max(surface.bbox_diagonal(), 1e-300)
+    approx_err = 0.0 if part is None else float(part.max_error) / size
+    above = 0 if part is None else int(np.count_nonzero(
+        np.maximum(part.faces.error, part.outer_tolerance) > offset_tol * size))
+    _label, pieces = desc.face_components()
+    return {
+        "distance": float(d),
+        "exact_area_share": float(areas[exact].sum() / max(areas.sum(), 1e-300)),
+        "faces": int(desc.n_faces),
+        "rational_elements": int(len(fam.rational)),
+        "planar_elements": int(np.count_nonzero(fam.planar)),
+        "approximate_elements": int(0 if part is None else len(part.elements)),
+        "forward_error": float(err),
+        "approximation_error": approx_err,
+        "approximate_faces_above_tol": above,
+        "offset_tol": float(offset_tol),
+        "self_intersecting_elements": int(len(si)),
+        "pieces": int(pieces),
+        "open_edges": int(len(desc.boundary_edges)),
+        "backward_error": None if not back or back[0] is None else float(back[0]),
+    }
+
+
+def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) -> list[str]:
+    """The command line's summary of :func:`surface_figures` and :func:`offset_figures`."""
+    inp, el = figs["input"], figs["elements"]
+    out = [f"  status      {figs['status']}",
+           f"  mesh        {inp['vertices']} vertices, {inp['triangles']} triangles, normals "
+           f"{inp['normals']}, model size {inp['model_size']:.4g}"]
+    out += [f"  cleaning    {n}" for n in figs["cleaning"]]
+    out += [f"  note        {n}" for n in figs["notes"]]
+    status = ", ".join(f"{k} {c}" for k, c in el["by_status"].items())
+    out.append(f"  elements    {el['total']} macro elements: {status}")
+    out.append(f"  exact       {el['ln']} LN elements ({100 * el['exact_area_share']:.1f}% of "
+               f"the area: linear normals, exact rational offsets), {el['fallback']} "
+               "fallback elements (G1, offsets approximated)")
+    if figs["creases"]["edges"]:
+        out.append(f"  creases     {figs['creases']['edges']} crease edges at "
+                   f"{figs['creases']['vertices']} vertices: one shared C0 curve each, each "
+                   "side G1 to its own normals")
+    for b, g in zip(bodies, gaps, strict=True):
+        out.append(f"  body        '{b.name}': {b.n_faces} faces, edge gap {g:.1e} x size")
+    ex = figs.get("exactness")
+    if ex:
+        out.append(f"  exactness   interpolation {ex['interpolation_error']:.1e} x size, vertex "
+                   f"normals {ex['normal_angle']:.1e} rad, G1 angle {ex['g1_angle']:.1e} rad "
+                   f"(smooth edges), LN {ex['ln_angle']:.1e} rad (LN elements)")
+    for o in offsets:
+        warn = (f", WARNING: singular/self-intersecting at {o['self_intersecting_elements']} "
+                "element(s)" if o["self_intersecting_elements"] else "")
+        bk = o["backward_error"]
+        bks = f", backward (OCCT projection) {bk:.1e} x size" if bk is not None else ""
+        approx = ""
+        if o["approximate_elements"]:
+            tol_note = (f", {o['approximate_faces_above_tol']} face(s) above --offset-tol "
+                        f"{o['offset_tol']:g} x size" if o["approximate_faces_above_tol"]
+                        else f", within --offset-tol {o['offset_tol']:g} x size")
+            approx = (f"; approximated elsewhere ({o['approximate_elements']} elements): "
+                      f"max error {o['approximation_error']:.1e} x size{tol_note}")
+        opened = (f"; {o['pieces']} pieces, open along creases" if o["pieces"] > 1 else "")
+        out.append(f"  offset {o['distance']:<+8g} exact on {100 * o['exact_area_share']:.1f}% "
+                   f"of the area (forward error {o['forward_error']:.1e} x size{bks}){approx}"
+                   f"{opened}{warn}")
+    tt = ", ".join(f"{k} {v:.2f}s" for k, v in times.items())
+    out.append(f"  time        {tt}")
+    return out
