@@ -173,6 +173,8 @@ def shell_edge_gap(desc, samples: int = 7) -> float:
     worst = 0.0
     for blk in desc.blocks:
         F, L = blk.loop_edges.shape
+        if F == 0:
+            continue
         a, b = blk.pcurve_uv[:, :, 0], blk.pcurve_uv[:, :, 1]  # (F, L, 2)
         uv = a[:, :, None, :] + (b - a)[:, :, None, :] * t[None, None, :, None]
         xs = _bezier_surface_eval(blk.poles, blk.weights, uv.reshape(F, L * samples, 2))

@@ -97,12 +97,15 @@ class PlanarFace:
             edge on the face is the edge's 3D curve in (u, v) coordinates (the curves lie
             in the plane), with the same parameter.
         element: (k,) mesh elements the face covers.
+        triangles: (k, 3, 3) their corners (on the plane): a triangulation of the face,
+            for sampling and drawing it.
     """
 
     origin: np.ndarray
     axes: np.ndarray
     loops: tuple
     element: np.ndarray
+    triangles: np.ndarray | None = None
 
     def to_uv(self, points: np.ndarray) -> np.ndarray:
         """(..., 2) plane coordinates of 3D points (..., 3)."""

@@ -65,14 +65,22 @@ BAD = {
     "index-range": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 9//1\n", "line 5"),
     "degenerate": ("v 0 0 0\nv 1 0 0\nv 2 0 0\nvn 0 0 1\nf 1//1 2//1 3//1\n", "face 0"),
     "repeated-vertex": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 2//1\n", "face 0"),
-    "non-manifold": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nvn 0 0 1\n"
-                     "f 1//1 2//1 3//1\nf 2//1 1//1 4//1\nf 1//1 2//1 5//1\n", "edge"),
     "normal-against-faces": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvn 0 0 -1\n"
                              "f 1//1 2//1 3//2\n", "vertex 2"),
-    "parallel-normals-edge": ("v 0 0 0\nv 1 0 0.5\nv 0 1 0\nvn 0 0 1\nvn 0.1 0.1 1\n"
-                              "f 1//1 2//1 3//2\n", "Lemma 5"),
     "pentagon": ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv -1 0.5 0\nvn 0 0 1\n"
                  "f 1//1 2//1 3//1 4//1 5//1\n", "line 7"),
+}
+
+# repaired by default (and reported), refused with --strict-input
+REPAIRED = {
+    "non-manifold": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0.5 0.5 0.3\nvn 0 0 1\n"
+                     "f 1//1 2//1 3//1\nf 2//1 1//1 4//1\nf 1//1 2//1 5//1\n", "edge",
+                     "split into manifold sheets"),
+    "parallel-normals-edge": ("v 0 0 0\nv 1 0 0.5\nv 0 1 0\nvn 0 0 1\nvn 0.1 0.1 1\n"
+                              "f 1//1 2//1 3//2\n", "Lemma 5", "Hermite"),
+    "duplicate-face": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\n"
+                       "f 1//1 2//1 3//1\nf 2//1 3//1 1//1\n", "duplicate face",
+                       "1 duplicate face removed"),
 }
 
 
@@ -89,6 +97,20 @@ def test_bad_input_one_line_error_and_no_output(case, tmp_path, capsys):
     assert "Traceback" not in se
     assert not out.exists()
     assert not [p for p in os.listdir(tmp_path) if p.startswith(".lnsurf-")]
+
+
+@pytest.mark.parametrize("case", list(REPAIRED))
+def test_repairable_input_is_repaired_and_reported_refused_when_strict(case, tmp_path,
+                                                                        capsys):
+    pytest.importorskip("OCP")
+    text, where, note = REPAIRED[case]
+    src = _obj(tmp_path / f"{case}.obj", text)
+    out = tmp_path / "out.step"
+    code, so, se = run(["interpolate", src, "-o", str(out), "--strict-input"], capsys)
+    assert code == 2 and where in se and not out.exists(), (case, se)
+    code, so, se = run(["interpolate", src, "-o", str(out)], capsys)
+    assert code == 0 and out.exists(), (case, se)
+    assert note in so and "status      ok" in so, so
 
 
 def test_failure_does_not_overwrite_existing_output(tmp_path, capsys):
@@ -108,13 +130,18 @@ def test_folded_elements_refused_then_flagged(tmp_path, capsys):
     src = tmp_path / "coarse.obj"
     write_obj(src, Mesh.from_arrays(P, np.array([[0, 1, 3], [1, 2, 3], [2, 0, 3]]), N))
     out = tmp_path / "c.step"
-    code, _, se = run(["interpolate", str(src), "-o", str(out)], capsys)
+    code, _, se = run(["interpolate", str(src), "-o", str(out), "--no-fallback"], capsys)
     assert code == 2 and "not regular" in se and "element" in se and not out.exists()
-    code, so, _ = run(["interpolate", str(src), "-o", str(out), "--allow-folds"], capsys)
+    code, so, _ = run(["interpolate", str(src), "-o", str(out), "--allow-folds",
+                       "--no-fallback"], capsys)
     assert code == 0 and out.exists() and "folded" in so
+    assert so.splitlines()[1].startswith("  status      NOT REGULAR")  # said first
+    code, so, _ = run(["interpolate", str(src), "-o", str(out)], capsys)  # fallback elements
+    assert code == 0 and "status      ok" in so and "3 fallback elements" in so
 
 
-def test_offset_of_parabolic_surface_is_refused(tmp_path, capsys):
+def test_offset_of_a_plane_is_its_exact_translation(tmp_path, capsys):
+    pytest.importorskip("OCP")
     x, y = np.meshgrid(np.linspace(0, 1, 3), np.linspace(0, 1, 3), indexing="ij")
     V = np.stack([x, y, 0 * x], -1).reshape(-1, 3)
     from shapes import grid_faces
@@ -122,8 +149,19 @@ def test_offset_of_parabolic_surface_is_refused(tmp_path, capsys):
     src = tmp_path / "plane.obj"
     write_obj(src, Mesh.from_arrays(V, grid_faces(3, 3), np.tile([0.0, 0, 1], (9, 1))))
     out = tmp_path / "p.step"
-    code, _, se = run(["interpolate", str(src), "-o", str(out), "--offset", "1"], capsys)
-    assert code == 2 and "parabolic" in se and not out.exists()
+    code, so, se = run(["interpolate", str(src), "-o", str(out), "--offset", "1",
+                        "--summary-json", str(tmp_path / "s.json")], capsys)
+    assert code == 0 and "exact on 100.0% of the area" in so, se
+    import json
+
+    figs = json.loads((tmp_path / "s.json").read_text())
+    assert figs["status"] == "ok" and figs["offsets"][0]["exact_area_share"] == 1.0
+    from lnsurf_cad.occ import read_step
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    shapes = dict(read_step(out))
+    assert set(shapes) == {"base", "offset 1"}
+    assert all(BRepCheck_Analyzer(sh).IsValid() for sh in shapes.values())
 
 
 def test_self_intersecting_offset_is_written_with_warning(tmp_path, capsys):

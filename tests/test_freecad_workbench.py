@@ -150,21 +150,23 @@ def test_base_surface_exact_on_shape(headless):
 
 def test_library_errors_are_one_line_and_invalid(headless):
     report, log = headless
-    for key in ("folded_case", "error_case"):
-        case = report[key]
-        assert "Invalid" in case["state"] and case["shape_null"], key
-        assert case["Status"].startswith("error: ")
+    case = report["error_case"]
+    assert "Invalid" in case["state"] and case["shape_null"]
+    assert case["Status"].startswith("error: ")
     assert "out of range" in report["error_case"]["status_string"]
     # the report view shows exactly the one line of each error, no traceback
     blocks = log.split("LNSURF_EXPECTED_ERROR_BEGIN")[1:]
-    assert len(blocks) == (3 if report["linnor"]["available"] else 2)
+    assert len(blocks) == (2 if report["linnor"]["available"] else 1)
     for block in blocks:
         block = block.split("LNSURF_EXPECTED_ERROR_END")[0]
         lines = [ln for ln in block.splitlines() if ln.strip() and "Recompute" not in ln
                  and not ln.strip().startswith(("(", "LNSURF_"))]
         assert len(lines) == 1 and ": " in lines[0], lines
-    folded = report["from_mesh_allow_folds"]
-    assert folded["shape_valid"] and "not regular (AllowFolds)" in folded["Status"]
+    # a Mesh object (estimated normals) gives a valid surface with fallback elements
+    mesh_case = report["mesh_case"]
+    assert "Invalid" not in mesh_case["state"] and not mesh_case["shape_null"]
+    assert "fallback" in mesh_case["Status"]
+    assert report["from_mesh"]["shape_valid"] and report["from_mesh"]["g1_angle_shape"] <= 1e-8
 
 
 def test_offsets(headless):

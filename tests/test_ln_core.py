@@ -19,7 +19,7 @@ from lnsurf_cad.errors import ConstructionError
 from lnsurf_cad.ln import macro
 from lnsurf_cad.ln import regularity as rg
 from lnsurf_cad.ln.boundary import edge_cubics, ln_residual
-from lnsurf_cad.ln.surface import FOLDED, REGULAR
+from lnsurf_cad.ln.surface import FALLBACK, FOLDED, REGULAR
 
 SHAPES = {
     "ellipsoid-octant": lambda: ellipsoid_patch(10),
@@ -175,9 +175,10 @@ def test_certificate_detects_a_fold_and_proves_regularity():
     assert st[0] == rg.REGULAR
 
 
-def test_coarse_octant_folds_are_reported_not_written():
-    """Three triangles over an ellipsoid octant cannot be made regular (ln-regularity.md):
-    the default refuses with the elements named; allow_folds flags them."""
+def test_coarse_octant_gets_fallback_elements_the_paper_scheme_refuses():
+    """Three triangles over an ellipsoid octant cannot be made regular LN elements
+    (ln-regularity.md): without fallback elements (the paper's scheme) the build refuses
+    with the elements named; by default they become regular G1 fallback elements."""
     a = np.array([3.5, 5.0, 7.5])
     P = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
     P = P / np.linalg.norm(P / a, axis=1, keepdims=True)  # on the ellipsoid
@@ -186,11 +187,16 @@ def test_coarse_octant_folds_are_reported_not_written():
     F = np.array([[0, 1, 3], [1, 2, 3], [2, 0, 3]])
     m = mesh(V, F, N)
     with pytest.raises(ConstructionError) as e:
-        lnsurf_cad.interpolate(m)
+        lnsurf_cad.interpolate(m, fallback=False)
     assert "element" in str(e.value) and "vertices" in str(e.value)
     assert "\n" not in str(e.value)
-    s = lnsurf_cad.interpolate(m, allow_folds=True)
+    s = lnsurf_cad.interpolate(m, fallback=False, allow_folds=True)
     assert (s.status >= FOLDED).any()
+    s = lnsurf_cad.interpolate(m)
+    assert (s.status == FALLBACK).all() and not s.exact.any()
+    ex = measure_ln(s)
+    assert ex.interpolation_error <= 1e-12 and ex.normal_angle <= 1e-10
+    assert ex.g1_angle <= 1e-8 and ex.position_gap <= 1e-12
 
 
 def test_repair_reports_counts_on_coarse_mesh():

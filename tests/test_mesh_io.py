@@ -132,11 +132,17 @@ def test_obj_comments_continuations_and_ignored_statements(tmp_path):
 def test_obj_without_normals_estimates_them(tmp_path):
     text = "".join(f"v {x} {y} {z}\n" for x, y, z in CAP_V)
     text += "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in CAP_F)
-    m = read_mesh(write(tmp_path, "cap.obj", text))
+    m = read_mesh(write(tmp_path, "cap.obj", text), crease_angle=180)  # all smooth
     assert m.normals_estimated
     assert NOTE_ESTIMATED in m.notes
     np.testing.assert_allclose(m.normals[0], [0, 0, 1], atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(m.normals, axis=1), 1.0)
+    # by default the cap's 90-degree dihedral angles (> 60) are creases: each face keeps
+    # its own normal at the apex, and the summary says so
+    m = read_mesh(write(tmp_path, "cap.obj", text))
+    assert any(n.startswith("creases: 4 edges") for n in m.notes)
+    apex = m.corner_normals[m.faces == 0]
+    assert len(np.unique(np.round(apex, 12), axis=0)) == 4
 
 
 def test_obj_quads_split_along_the_shorter_diagonal(tmp_path):
@@ -158,9 +164,20 @@ def test_obj_quads_split_along_the_shorter_diagonal(tmp_path):
     np.testing.assert_array_equal(m.face_lines, [9, 9, 10, 10, 11])
 
 
-def test_obj_vertex_with_two_different_normals_is_an_error(tmp_path):
+def test_obj_vertex_with_two_different_normals_is_a_crease(tmp_path):
+    """Per-corner normals (as CAD exporters write them): each face keeps its normal."""
+    tilted = np.array([0.0, -0.6, 0.8])  # the apex of face 1 gets its own normal (vn 6)
+    text = cap_obj().replace("f 1//5 3//3 4//2", "f 1//6 3//3 4//2") + "vn 0 -0.6 0.8\n"
+    m = read_mesh(write(tmp_path, "two.obj", text))
+    assert m.n_vertices == 5 and m.cleaned
+    np.testing.assert_allclose(m.corner_normals[1, 0], tilted)
+    np.testing.assert_allclose(m.corner_normals[0, 0], CAP_V[0])
+    assert any(n.startswith("creases:") for n in m.notes)
+
+
+def test_obj_vertex_with_two_different_normals_is_an_error_when_strict(tmp_path):
     text = cap_obj().replace("f 1//5 3//3 4//2", "f 1//4 3//3 4//2")  # v1 gets normal 4
-    msg = error_of(read_mesh, write(tmp_path, "two.obj", text))
+    msg = error_of(read_mesh, write(tmp_path, "two.obj", text), strict=True)
     assert "vertex 0 (line 2) has different normals in different faces" in msg
     assert "normal 5 (line 11) in face 0 (line 12)" in msg
     assert "normal 4 (line 10) in face 1 (line 13)" in msg
@@ -177,16 +194,22 @@ def test_obj_duplicate_positions_are_merged(tmp_path):
     # OBJ vertex 6 repeats the position (and normal) of vertex 2: the faces get joined
     text = cap_obj().replace("f 1//5 5//1 2//4", "f 1//5 5//1 6//4")
     text = text.replace("vn 0.0 -1.0 0.0", "v 1.0 0.0 0.0\nvn 0.0 -1.0 0.0")
-    m = read_mesh(write(tmp_path, "dup.obj", text))
+    m = read_mesh(write(tmp_path, "dup.obj", text), strict=True)
+    assert m.n_vertices == 5 and "1 duplicate vertex merged (same position)" in m.notes
+    np.testing.assert_array_equal(m.faces, CAP_F)
+    np.testing.assert_allclose(m.normals, CAP_V)
+    m = read_mesh(write(tmp_path, "dup.obj", text))  # merged (position and normal agree)
     assert m.n_vertices == 5 and "1 duplicate vertex merged (same position)" in m.notes
     np.testing.assert_array_equal(m.faces, CAP_F)
     np.testing.assert_allclose(m.normals, CAP_V)
 
 
-def test_obj_duplicate_positions_with_different_normals_is_an_error(tmp_path):
+def test_obj_duplicate_positions_with_different_normals(tmp_path):
     text = cap_obj().replace("f 1//5 5//1 2//4", "f 1//5 5//1 6//5")
     text = text.replace("vn 0.0 -1.0 0.0", "v 1.0 0.0 0.0\nvn 0.0 -1.0 0.0")
-    msg = error_of(read_mesh, write(tmp_path, "dup.obj", text))
+    m = read_mesh(write(tmp_path, "dup.obj", text))  # joined, with a crease at vertex 1
+    assert m.n_vertices == 5 and any(n.startswith("creases:") for n in m.notes)
+    msg = error_of(read_mesh, write(tmp_path, "dup.obj", text), strict=True)
     assert "vertices 1 (line 3) and 5 (line 7) are at the same position" in msg
 
 
@@ -441,8 +464,10 @@ def test_moebius_strip_is_not_orientable():
 
 
 def test_lemma5_parallel_normals_on_a_non_perpendicular_edge(tmp_path):
+    """No LN edge exists (Lemma 5): refused with --strict-input, else a Hermite edge."""
     text = "v 0 0 0\nv 1 0 0\nv 0 1 0.5\nvn 0 0 1\nf 1//1 2//1 3//1\n"
-    msg = error_of(read_mesh, write(tmp_path, "l5.obj", text))
+    assert read_mesh(write(tmp_path, "l5.obj", text)).n_faces == 1
+    msg = error_of(read_mesh, write(tmp_path, "l5.obj", text), strict=True)
     assert "edge (0, 2) (vertex lines 1, 3)" in msg
     assert "no LN boundary curve exists (Jüttler–Sampoli Lemma 5)" in msg
 
@@ -554,24 +579,37 @@ def test_ply_index_out_of_range_and_polygon_size(tmp_path):
 
 def test_repeated_vertex(tmp_path):
     text = cap_obj().replace("f 1//5 4//2 5//1", "f 1//5 4//2 4//2")
-    msg = error_of(read_mesh, write(tmp_path, "rep.obj", text))
+    m = read_mesh(write(tmp_path, "rep.obj", text))
+    assert m.n_faces == 3 and "1 degenerate face (its corners coincide) removed" in m.notes
+    msg = error_of(read_mesh, write(tmp_path, "rep.obj", text), strict=True)
     assert "face 2 (line 14): vertex 3 appears twice (degenerate triangle)" in msg
 
 
 def test_zero_area_face(tmp_path):
     text = "v 0 0 0\nv 1 0 0\nv 2 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 4//1 2//1\nf 1//1 2//1 3//1\n"
-    msg = error_of(read_mesh, write(tmp_path, "flat.obj", text))
+    m = read_mesh(write(tmp_path, "flat.obj", text))
+    assert m.n_faces == 1 and "1 zero-area face removed" in m.notes
+    assert "1 unused vertex removed" not in m.notes  # the vertex of the removed face
+    msg = error_of(read_mesh, write(tmp_path, "flat.obj", text), strict=True)
     assert "face 1 (line 7): zero area" in msg
 
 
 def test_duplicate_face():
+    m = M.clean_mesh(Mesh.from_arrays(CAP_V, [[0, 1, 2], [1, 2, 0], [2, 1, 0]], CAP_V))
+    assert m.n_faces == 1 and "2 duplicate faces removed" in m.notes  # either orientation
     msg = error_of(validate_mesh, Mesh.from_arrays(CAP_V, [[0, 1, 2], [1, 2, 0]]))
     assert "face 1 has the same three vertices as face 0" in msg
 
 
 def test_non_manifold_edge(tmp_path):
     text = cap_obj(faces=[[0, 1, 2], [0, 2, 3], [2, 0, 4]])
-    msg = error_of(read_mesh, write(tmp_path, "nm.obj", text))
+    m = read_mesh(write(tmp_path, "nm.obj", text))  # three sheets along edge (0, 2)
+    assert m.n_faces == 3 and m.n_vertices == 9
+    assert any("1 non-manifold edge" in n and "split into manifold sheets" in n
+               for n in m.notes)
+    edges, _, _, counts = mesh_edges(m.faces)
+    assert counts.max() == 1  # no face shares an edge any more
+    msg = error_of(read_mesh, write(tmp_path, "nm.obj", text), strict=True)
     assert "edge (0, 2) (vertex lines 2, 4) is shared by 3 faces" in msg
     assert "face 0 (line 12), face 1 (line 13), face 2 (line 14)" in msg
     assert "non-manifold" in msg

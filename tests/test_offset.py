@@ -107,19 +107,25 @@ def test_offsets_are_similarity_invariant(seed):
     assert np.abs(sc * x0 @ R.T + t - x1).max() <= 1e-10 * s1.bbox_diagonal()
 
 
-def test_parabolic_elements_are_refused_by_name():
-    """A plane has linearly dependent normals: no Gramian ellipsoid, no exact offset."""
+def test_planar_mesh_is_one_plane_face_offset_by_translation():
+    """A plane has linearly dependent normals (no Gramian ellipsoid, Section 5): it is
+    written as one trimmed plane face, and its offset is that face translated -- exact."""
     x, y = np.meshgrid(np.linspace(0, 1, 4), np.linspace(0, 1, 4), indexing="ij")
     V = np.stack([x, y, 0 * x], -1).reshape(-1, 3)
     from shapes import grid_faces
 
     N = np.tile([0.0, 0, 1], (len(V), 1))
-    s = lnsurf_cad.interpolate(mesh(V, grid_faces(4, 4), N), allow_folds=True)
-    assert any("parabolic" in n for n in s.notes)
-    with pytest.raises(ConstructionError) as e:
-        offset_family(s)
-    msg = str(e.value)
-    assert "parabolic" in msg and "element 0" in msg and "\n" not in msg
+    s = lnsurf_cad.interpolate(mesh(V, grid_faces(4, 4), N))
+    assert s.exact.all() and len(s.regions) == 1
+    base = s.to_shell_description()
+    assert base.n_faces == 1 and len(base.planar_faces) == 1
+    assert len(base.planar_faces[0].loops) == 1 and len(base.planar_faces[0].loops[0][0]) == 12
+    fam = offset_family(s)
+    assert len(fam.rational) == 0 and fam.planar.all() and not fam.approximate.any()
+    off = fam.at(0.25).to_shell_description("o")
+    (pf,) = off.planar_faces
+    assert np.allclose(pf.origin[2], 0.25) and np.allclose(off.vertices[:, 2], 0.25)
+    assert np.abs(off.edge_poles[..., 2] - 0.25).max() <= 1e-15
 
 
 def test_large_inner_offset_self_intersects_but_stays_exact():

@@ -96,7 +96,9 @@ def _split_edges(mesh, st, split):
         n1[has2] = _field_at_half(st, split[has2], 1)
     mid = _midpoints(st, split, n0, n1)
     touched = np.zeros(len(faces), dtype=bool)
-    new_faces, new_cn = [], []
+    new_faces, new_cn, new_lines = [], [], []
+    lines = mesh.face_lines if mesh.face_lines is not None and len(mesh.face_lines) == len(
+        faces) else np.zeros(len(faces), np.int64)
     for side, nm_all in ((0, n0), (1, n1)):
         t = st.ef[split, side]
         ok = t >= 0
@@ -108,6 +110,7 @@ def _split_edges(mesh, st, split):
                       np.stack([faces[t, k], m, faces[t, b]], axis=1)]
         new_cn += [np.stack([cn[t, k], cn[t, a], nm], axis=1),
                    np.stack([cn[t, k], nm, cn[t, b]], axis=1)]
+        new_lines += [lines[t], lines[t]]  # the halves keep their face's file line
         touched[t] = True
     keep = ~touched
     out = replace(
@@ -116,7 +119,7 @@ def _split_edges(mesh, st, split):
         normals=np.concatenate([np.asarray(mesh.normals, float), n0]),
         faces=np.concatenate([faces[keep]] + new_faces),
         corner_normals=np.concatenate([cn[keep]] + new_cn),
-        face_lines=None,
+        face_lines=np.concatenate([lines[keep]] + new_lines),
         vertex_lines=None if mesh.vertex_lines is None else np.concatenate(
             [mesh.vertex_lines, np.zeros(len(split), np.int64)]),
         normal_lines=None, quads=None, face_quads=None,

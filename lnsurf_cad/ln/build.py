@@ -159,11 +159,15 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     n_input = len(mesh.vertices)
     if fallback:
         mesh, flips = _planar_flips(mesh)
+    best = None
     for split_round in range(SPLIT_ROUNDS + 1):
         st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
         region, regions, rejected = (_planar_regions(st) if fallback else
                                      (np.full(len(st.faces), -1), [], 0))
         bad = np.nonzero(np.isin(out.status, BAD_STATUS) & (region < 0))[0]
+        if best is None or len(bad) < best[0]:
+            best = (len(bad), mesh, st, out, exact, counts, fb, region, regions, rejected,
+                    inserted)
         if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS:
             break
         report(f"inserting vertices ({split_round + 1})", 0.8)
@@ -171,6 +175,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         if n == 0:
             break
         inserted += n
+    # the round with the fewest folds (inserting vertices can make it worse)
+    _, mesh, st, out, exact, counts, fb, region, regions, rejected, inserted = best
     in_region = region >= 0
     out.status[in_region] = PLANAR_REGION
     exact = exact | in_region
@@ -197,6 +203,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
         info=dict(input_vertices=n_input, inserted_vertices=inserted, flipped_edges=flips,
+                  face_lines=mesh.face_lines,
                   ln_not_regular_by_default=counts["default_bad"],
                   repaired_centre=counts["centre"], repaired_lengths=counts["lengths"],
                   fallback_without_ln_edges=int(np.count_nonzero(
@@ -207,6 +214,13 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         raise ConstructionError(_bad_message(surface, bad), elements=bad)
     report("done", 1.0)
     return surface
+
+
+def _where(surface, t: int) -> str:
+    lines = surface.info.get("face_lines")
+    ln = int(lines[t]) if lines is not None and t < len(lines) else 0
+    a, b, c = surface.faces[t]
+    return f"element {t} (vertices {a}, {b}, {c}" + (f"; face line {ln})" if ln > 0 else ")")
 
 
 # ---------------------------------------------------------------- stages
@@ -252,8 +266,7 @@ def _planar_flips(mesh):
                                   mesh.face_corner_normals(), wedge)
     if n == 0:
         return mesh, 0
-    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
-                   face_lines=None), n
+    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None), n
 
 
 def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:
@@ -476,9 +489,8 @@ def _all_parallel(cn):
 def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:
     parts = []
     for t in bad[:6]:
-        a, b, c = surface.faces[t]
         what = STATUS_NAMES[int(surface.status[t])]
-        parts.append(f"element {t} (vertices {a}, {b}, {c}): {what}")
+        parts.append(f"{_where(surface, int(t))}: {what}")
     more = f" and {len(bad) - 6} more" if len(bad) > 6 else ""
     return (
         f"{len(bad)} of {surface.n_elements} elements are not regular: "

@@ -89,7 +89,7 @@ def ln_shell_description(surface, name: str = "base") -> ShellDescription:
         edge_vertices=edge_vertices,
         edge_poles=edge_poles,
         edge_weights=None,
-        blocks=(block,),
+        blocks=(block,) if block.n_faces else (),
         boundary_edges=np.nonzero(uses == 1)[0],
         planar_faces=planar,
     )
@@ -106,6 +106,7 @@ def planar_region_faces(surface, distance: float = 0.0, edge_id=None) -> tuple:
         for ids, fws in reg.loops:
             e = ids if edge_id is None else edge_id(ids, reg.elements)
             loops.append((np.asarray(e, np.int64), np.asarray(fws, bool)))
+        tri = surface.vertices[surface.faces[reg.elements]] + distance * reg.normal
         out.append(PlanarFace(origin=reg.origin + distance * reg.normal, axes=reg.axes,
-                              loops=tuple(loops), element=reg.elements))
+                              loops=tuple(loops), element=reg.elements, triangles=tri))
     return tuple(out)

@@ -75,14 +75,20 @@ class _Cleaning:
     wedge: np.ndarray | None = None  # (F, 3) wedge index of every corner
     n_wedges: int = 0
     unused_before: int = 0  # vertices used by no face in the input
+    topology_changed: bool = False  # faces removed, vertices merged or split
+    quads: np.ndarray | None = None  # (Q, 4) input quads (kept while the topology is)
+    face_quads: np.ndarray | None = None
 
     def where_face(self, f: int) -> str:
         ln = 0 if self.face_lines is None else int(self.face_lines[f])
         return f"face {f} (line {ln})" if ln > 0 else f"face {f}"
 
-    def where_vertex(self, v: int) -> str:
+    def where_vertex(self, v: int, normal: bool = False) -> str:
         ln = 0 if self.vertex_lines is None else int(self.vertex_lines[v])
-        return f"vertex {v} (line {ln})" if ln > 0 else f"vertex {v}"
+        nl = 0 if (not normal or self.normal_lines is None) else int(self.normal_lines[v])
+        extra = ([f"line {ln}"] if ln > 0 else []) + (
+            [f"normal line {nl}"] if nl > 0 and nl != ln else [])
+        return f"vertex {v} ({', '.join(extra)})" if extra else f"vertex {v}"
 
     def keep_faces(self, keep: np.ndarray) -> None:
         self.faces = self.faces[keep]
@@ -127,6 +133,8 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
         vertex_lines=mesh.vertex_lines,
         normal_lines=mesh.normal_lines,
         notes=[n for n in mesh.notes if n != NOTE_ESTIMATED],
+        quads=mesh.quads,
+        face_quads=mesh.face_quads,
     )
     _check(st, mesh)
     _merge_positions(st)
@@ -139,16 +147,15 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
     _drop_unused(st)
     normals = np.zeros_like(st.vertices)
     normals[st.faces.ravel()] = st.corner_normals.reshape(-1, 3)  # one of the vertex's normals
-    quads_kept = mesh.quads is not None and len(st.faces) == mesh.n_faces and not any(
-        "removed" in n or "split" in n or "merged" in n for n in st.notes)
+    quads_kept = mesh.quads is not None and not st.topology_changed
     return Mesh(
         vertices=st.vertices,
         normals=normals,
         faces=st.faces,
         normals_estimated=mesh.normals_estimated,
         split_quads=mesh.split_quads,
-        quads=mesh.quads if quads_kept else None,
-        face_quads=mesh.face_quads if quads_kept else None,
+        quads=st.quads if quads_kept else None,
+        face_quads=st.face_quads if quads_kept else None,
         source=mesh.source,
         notes=tuple(st.notes),
         face_lines=st.face_lines,
@@ -194,7 +201,8 @@ def _check(st: _Cleaning, mesh: Mesh) -> None:
         if bad.any():
             f, k = (int(x) for x in np.argwhere(bad)[0])
             v = int(st.faces[f, k])
-            raise _err(st.source, f"{st.where_vertex(v)}: {what} {_fmt_vec(cn[f, k])}")
+            raise _err(st.source, f"{st.where_vertex(v, normal=True)}: {what} "
+                       f"{_fmt_vec(cn[f, k])}")
     off = np.abs(length - 1.0) > 1e-6
     if off.any():
         n = len(np.unique(st.faces[off]))
@@ -231,6 +239,7 @@ def _merge_positions(st: _Cleaning) -> None:
     if merged == 0:
         return
     st.faces = rep[st.faces]
+    st.topology_changed = True
     st.notes.append(f"{_count(merged, 'coincident vertex', 'coincident vertices')} merged")
 
 
@@ -262,6 +271,7 @@ def _drop_faces(st: _Cleaning) -> None:
                    f"{why})")
     if drop.any():
         st.keep_faces(~drop)
+        st.topology_changed = True
 
 
 def _corner_graph(faces, join):
@@ -324,6 +334,7 @@ def _sheets(st: _Cleaning) -> None:
     if st.normal_lines is not None:
         st.normal_lines = np.concatenate([st.normal_lines, st.normal_lines[src]])
     st.faces = new_v[inv.reshape(-1)].reshape(-1, 3)
+    st.topology_changed = True
     what = []
     if n_nm:
         what.append(_count(n_nm, "non-manifold edge"))
@@ -370,6 +381,13 @@ def _orient(st: _Cleaning, estimated: bool) -> None:
         if st.corner_normals is not None:
             st.corner_normals = st.corner_normals.copy()
             st.corner_normals[final] = st.corner_normals[final][:, [0, 2, 1]]
+        if st.quads is not None and st.face_quads is not None and not st.topology_changed:
+            fq = st.face_quads
+            qflip = np.zeros(len(st.quads), dtype=bool)
+            qflip[fq[final & (fq >= 0)]] = True
+            if qflip.any():
+                st.quads = st.quads.copy()
+                st.quads[qflip] = st.quads[qflip][:, ::-1]
         st.notes.append(f"{_count(int(final.sum()), 'face')} re-oriented consistently")
 
 
@@ -497,7 +515,8 @@ def _check_normals(st: _Cleaning) -> None:
         nf = int(np.count_nonzero(st.wedge == w))
         raise _err(
             st.source,
-            f"{st.where_vertex(v)}: normal {_fmt_vec(st.corner_normals[f, k])} points against "
+            f"{st.where_vertex(v, normal=True)}: normal {_fmt_vec(st.corner_normals[f, k])} "
+            "points against "
             f"all {nf} adjacent faces (more than 90° from every face normal)",
         )
 

@@ -19,6 +19,24 @@ def _face_surface(block, f):
     return make_bspline_surface(block.poles[f], w, block.layout)
 
 
+def _plane(pf):
+    from OCP.Geom import Geom_Plane
+    from OCP.gp import gp_Ax3, gp_Dir
+
+    u, v = np.asarray(pf.axes, float)
+    return Geom_Plane(gp_Ax3(gp_Pnt(*np.asarray(pf.origin, float)), gp_Dir(*np.cross(u, v)),
+                             gp_Dir(*u)))
+
+
+def _base_index(block, sub_patch: int) -> int:
+    """Position of sub-patch 3·element + l among the base block's faces (faces of planar
+    regions are not in the block)."""
+    key = 3 * np.asarray(block.element) + np.asarray(block.part)
+    if len(key) > sub_patch and key[sub_patch] == sub_patch:
+        return sub_patch
+    return int(np.searchsorted(key, sub_patch))
+
+
 def offset_backward_error(base_desc, offset_desc, distance: float, size: float,
                           samples: int = 200, seed: int = 0) -> float:
     """Max | dist(offset point, base) - |d| | / size over sampled offset points.
@@ -37,11 +55,12 @@ def offset_backward_error(base_desc, offset_desc, distance: float, size: float,
         faces (inside their trims) and projected by OCCT onto the base sub-patch they come
         from; projections outside that sub-patch's triangle are skipped.
     """
-    (base_block,) = base_desc.blocks
+    base_block = next((b for b in base_desc.blocks if b.n_faces), None)
+    base_planes = {int(e): pf for pf in base_desc.planar_faces for e in pf.element}
     rng = np.random.default_rng(seed)
-    sizes = np.array([b.n_faces for b in offset_desc.blocks])
-    if sizes.sum() == 0 or base_block.n_faces == 0:
-        raise ValueError("offset or base without faces")
+    sizes = np.array([b.n_faces for b in offset_desc.blocks] + [len(offset_desc.planar_faces)])
+    if sizes.sum() == 0:
+        raise ValueError("offset without faces")
     picks = rng.integers(0, sizes.sum(), size=samples)
     starts = np.concatenate([[0], np.cumsum(sizes)])
     xy = rng.random((samples, 2)) * 0.9 + 0.05
@@ -49,14 +68,26 @@ def offset_backward_error(base_desc, offset_desc, distance: float, size: float,
     p = gp_Pnt()
     for g, (x, y) in zip(picks.tolist(), xy.tolist(), strict=True):
         b = int(np.searchsorted(starts, g, side="right") - 1)
-        blk = offset_desc.blocks[b]
         f = g - starts[b]
+        if b == len(offset_desc.blocks):  # a plane face: at a point over one of its elements
+            pf = offset_desc.planar_faces[f]
+            i = int(rng.integers(len(pf.element)))
+            surf, base = _plane(pf), _plane(base_planes[int(pf.element[i])])
+            w = np.array([x, y, 1.0]) / (x + y + 1.0)
+            uv = pf.to_uv(w @ pf.triangles[i])
+            surf.D0(float(uv[0]), float(uv[1]), p)
+            proj = GeomAPI_ProjectPointOnSurf(p, base)
+            if proj.NbPoints():
+                worst = max(worst, abs(proj.LowerDistance() - abs(distance)))
+            continue
+        blk = offset_desc.blocks[b]
         trimmed = blk.layout.degree_u == 4  # the translated planar faces: u + v <= 1
         if trimmed and x + y > 1:
             x, y = 1 - x, 1 - y
         _face_surface(blk, f).D0(x, y, p)
         base_face = 3 * int(blk.element[f]) + int(blk.part[f])
-        proj = GeomAPI_ProjectPointOnSurf(p, _face_surface(base_block, base_face))
+        proj = GeomAPI_ProjectPointOnSurf(p, _face_surface(base_block, _base_index(
+            base_block, base_face)))
         if proj.NbPoints() == 0:
             continue
         u, v = proj.LowerDistanceParameters()

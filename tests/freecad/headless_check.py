@@ -414,22 +414,18 @@ def main(R):
     from_file = features.makeLNSurface(source_file=obj_path, doc=doc, name="FromFile")
     R.step("check_base")
     check_base(R, "from_file", from_file, v)
-    # the same mesh as a Mesh object: normals estimated -> folded elements (an error of
-    # the library: one message, invalid feature), then built anyway with AllowFolds
-    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_BEGIN\n")
+    # the same mesh as a Mesh object (single-precision points, no normals): the normals are
+    # estimated; the elements that are not regular as LN elements become G1 fallback
+    # elements, so the surface is valid and G1 (issue: Interpolate on a Mesh object)
     R.step("from_mesh")
     from_mesh = features.makeLNSurface(mesh=mesh, doc=doc, name="FromMesh")
-    FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_END\n")
-    R["folded_case"] = {"state": list(from_mesh.State), "Status": from_mesh.Status,
-                        "shape_null": from_mesh.Shape.isNull()}
-    if from_mesh.isValid() or not from_mesh.Shape.isNull() or "not regular" not in from_mesh.Status:
-        R.fail(f"estimated normals: expected a folded-element error, got {R.data['folded_case']}")
-    from_mesh.AllowFolds = True
-    doc.recompute()
-    # folded elements flip the normal: G1 is not measured there; FreeCAD meshes store
-    # single-precision points, which are what is interpolated
+    R["mesh_case"] = {"state": list(from_mesh.State), "Status": from_mesh.Status,
+                      "shape_null": from_mesh.Shape.isNull()}
+    if not from_mesh.isValid() or from_mesh.Shape.isNull() or "fallback" not in from_mesh.Status:
+        R.fail(f"Mesh object: expected a valid surface with fallback elements, got "
+               f"{R.data['mesh_case']}")
     R.step("check_base")
-    check_base(R, "from_mesh_allow_folds", from_mesh, C.mesh_points(mesh), g1_tol=None)
+    check_base(R, "from_mesh", from_mesh, C.mesh_points(mesh))
     if from_file.NormalsSource != "File" or from_mesh.NormalsSource != "Estimated":
         R.fail("NormalsSource defaults")
     sv, sf = C.icosphere(1)

@@ -140,14 +140,20 @@ def _knot_text(knots, mults) -> str:
 
 def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
     """The shell of ``desc`` in OCCT's BRep text format (``CASCADE Topology V1``), as
-    lines (without newlines); see :func:`brep_text`."""
+    lines (without newlines); see :func:`brep_text`.  A description in several connected
+    pieces (an offset open along creases) gives a compound of one shell per piece;
+    planar faces get a plane and one wire per loop."""
     _check(desc)
     tol = default_tolerance(desc) if tol is None else float(tol)
     t = repr(float(tol))
     V = len(desc.vertices)
     E = len(desc.edge_vertices)
-    F = desc.n_faces
-    N = V + E + 2 * F + 1  # vertices, edges, (wire, face) per face, shell
+    Fb = sum(b.n_faces for b in desc.blocks)
+    planar = tuple(desc.planar_faces)
+    F = Fb + len(planar)
+    n_wires = Fb + sum(len(pf.loops) for pf in planar)
+    label, n_pieces = desc.face_components()
+    N = V + E + n_wires + F + n_pieces + (1 if n_pieces > 1 else 0)
     degenerate = (
         np.zeros(E, dtype=bool)
         if desc.edge_degenerate is None
@@ -156,8 +162,11 @@ def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
     real = np.nonzero(~degenerate)[0]
     curve_of_edge = np.zeros(E, dtype=np.int64)
     curve_of_edge[real] = np.arange(1, len(real) + 1)
+    k = desc.edge_degree
+    rational = desc.edge_weights is not None
 
-    # pcurve k + 1 is loop slot k of the faces in block order; surface g + 1 is face g
+    # pcurve k + 1 is loop slot k of the faces in block order, then the planar faces'
+    # loop edges; surface g + 1 is face g
     use_edge, use_pcurve, use_surface = [], [], []
     n_pcurves = face0 = 0
     for b in desc.blocks:
@@ -167,6 +176,13 @@ def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
         use_surface.append(np.repeat(face0 + 1 + np.arange(nf), n_loop))
         n_pcurves += nf * n_loop
         face0 += nf
+    for pf in planar:
+        e = np.concatenate([lp[0] for lp in pf.loops])
+        use_edge.append(e)
+        use_pcurve.append(n_pcurves + 1 + np.arange(len(e)))
+        use_surface.append(np.full(len(e), face0 + 1))
+        n_pcurves += len(e)
+        face0 += 1
     ue = np.concatenate(use_edge) if use_edge else np.zeros(0, np.int64)
     order = np.argsort(ue, kind="stable")
     pcs = np.concatenate(use_pcurve)[order].tolist() if use_edge else []
@@ -178,14 +194,21 @@ def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
     yield ""
     yield "CASCADE Topology V1, (c) Matra-Datavision"
     yield "Locations 0"
-    # pcurves: degree-1 B-splines on [0, 1] from uv at the edge's start to its end
+    # pcurves: degree-1 B-splines on [0, 1] from uv at the edge's start to its end; on a
+    # plane the edge's own curve in plane coordinates (same degree, weights, parameter)
     yield f"Curve2ds {n_pcurves}"
     for b in desc.blocks:
         for row in _rows(b.pcurve_uv.reshape(-1, 4)):
             yield "7 0 0 1 2 2 " + row + " 0 2 1 2"
+    for pf in planar:
+        e = np.concatenate([lp[0] for lp in pf.loops])
+        uv = pf.to_uv(np.asarray(desc.edge_poles, float)[e])  # (L, k+1, 2)
+        if rational:
+            uv = np.concatenate([uv, np.asarray(desc.edge_weights, float)[e][..., None]],
+                                axis=-1)
+        for row in _rows(uv.reshape(len(e), -1)):
+            yield f"7 {int(rational)} 0 {k} {k + 1} 2 " + row + f" 0 {k + 1} 1 {k + 1}"
     # 3D curves: one Bézier curve (a B-spline on [0, 1]) per non-degenerate edge
-    k = desc.edge_degree
-    rational = desc.edge_weights is not None
     yield f"Curves {len(real)}"
     poles = np.asarray(desc.edge_poles, dtype=float)[real]
     if rational:
@@ -197,7 +220,8 @@ def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
         yield head + row + tail
     yield "Polygon3D 0"
     yield "PolygonOnTriangulations 0"
-    # surfaces: poles u-major (v varies fastest), each followed by its weight if rational
+    # surfaces: poles u-major (v varies fastest), each followed by its weight if rational;
+    # planes: location, normal, X and Y directions
     yield f"Surfaces {F}"
     for b in desc.blocks:
         L = b.layout
@@ -213,6 +237,10 @@ def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
         stail = " " + _knot_text(L.knots_u, L.mults_u) + " " + _knot_text(L.knots_v, L.mults_v)
         for row in _rows(p.reshape(nf, p[0].size if nf else 0)):
             yield shead + row + stail
+    for pf in planar:
+        u, v = np.asarray(pf.axes, float)
+        vals = np.concatenate([np.asarray(pf.origin, float), np.cross(u, v), u, v])
+        yield "1 " + " ".join(map(repr, vals.tolist()))
     yield "Triangulations 0"
     yield ""
     # shapes, children first; the shape at position i (1-based) is referenced as N - i + 1
@@ -229,19 +257,43 @@ def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
         flags = "0101100" if degenerate[e] else "0101000"
         lines.append(f"0\n\n{flags}\n+{N - a} 0 -{N - b} 0 *")  # start FORWARD, end REVERSED
         yield "\n".join(lines)
+    pos = V + E  # shapes written so far
+    face_pos = []
     g = 0
-    base = N - V - E  # reference of the first wire
+
+    def edge_refs(le, lf):
+        return " ".join(f"{'+' if fw else '-'}{N - V - e} 0" for e, fw in zip(le, lf, strict=True))
+
     for blk in desc.blocks:
         for le, lf in zip(blk.loop_edges.tolist(), blk.loop_forward.tolist(), strict=True):
-            refs = " ".join(
-                f"{'+' if fw else '-'}{N - V - e} 0" for e, fw in zip(le, lf, strict=True)
-            )
-            yield f"Wi\n\n0101100\n{refs} *"
-            yield f"Fa\n0  {t} {g + 1} 0\n\n0101000\n+{base - 2 * g} 0 *"
+            yield f"Wi\n\n0101100\n{edge_refs(le, lf)} *"
+            pos += 1
+            yield f"Fa\n0  {t} {g + 1} 0\n\n0101000\n+{N - pos + 1} 0 *"
+            pos += 1
+            face_pos.append(pos)
             g += 1
-    faces = " ".join(f"+{base - 2 * i - 1} 0" for i in range(F))
-    closed = 1 if desc.is_closed else 0
-    yield f"Sh\n\n1101{closed}00\n{faces} *"
+    for pf in planar:
+        wires = []
+        for le, lf in pf.loops:
+            yield f"Wi\n\n0101100\n{edge_refs(np.asarray(le).tolist(), np.asarray(lf).tolist())} *"
+            pos += 1
+            wires.append(f"+{N - pos + 1} 0")
+        yield f"Fa\n0  {t} {g + 1} 0\n\n0101000\n{' '.join(wires)} *"
+        pos += 1
+        face_pos.append(pos)
+        g += 1
+    shell_pos = []
+    for i in range(n_pieces):
+        members = np.nonzero(label == i)[0]
+        faces = " ".join(f"+{N - face_pos[m] + 1} 0" for m in members.tolist())
+        closed = 1 if (n_pieces == 1 and desc.is_closed) else 0
+        yield f"Sh\n\n1101{closed}00\n{faces} *"
+        pos += 1
+        shell_pos.append(pos)
+    if n_pieces > 1:
+        refs = " ".join(f"+{N - sp + 1} 0" for sp in shell_pos)
+        yield f"Co\n\n1100000\n{refs} *"
+        pos += 1
     yield "\n+1 0\n"
 
 
@@ -274,9 +326,9 @@ def shell_from_description(desc, tol: float | None = None):
         shape.importBrepFromString(text, False)
     except TypeError:  # older signature without the progress flag
         shape.importBrepFromString(text)
-    if shape.isNull() or shape.ShapeType != "Shell":
+    if shape.isNull() or shape.ShapeType not in ("Shell", "Compound"):
         raise ConstructionError(f"{desc.name}: FreeCAD could not build the shell")
-    shell = shape.Shells[0]
+    shell = shape.Shells[0] if shape.ShapeType == "Shell" else shape
     if len(shell.Faces) != desc.n_faces:
         raise ConstructionError(
             f"{desc.name}: shell has {len(shell.Faces)} faces, description {desc.n_faces}"
