@@ -125,3 +125,119 @@ def _split_edges(mesh, st, split):
         normal_lines=None, quads=None, face_quads=None,
     )
     return out, len(split)
+
+
+EAR_ANGLE = np.radians(150.0)  # crease tangents this far apart at a one-face corner
+
+
+def split_ears(mesh):
+    """Split "ears" on smooth creases at an inserted interior point.
+
+    A face whose corner sits between two crease edges, alone on its side of the vertex,
+    must turn there between the two crease tangents m_A × m_B -- on a crease that runs on
+    smoothly through the vertex these are 180° apart, and no regular patch has a straight
+    corner.  Such a face is split in three at its PN-triangle centre point (the cubic
+    Bézier triangle of its corners and normals, Vlachos et al. 2001) with the mean of its
+    corner normals: the corner is then shared by two faces, each with one crease edge.
+
+    Returns:
+        The new mesh (input vertices first) and the number of faces split.
+    """
+    from ..mesh import crease_edge_mask, mesh_edges, wedges_of
+
+    faces = np.asarray(mesh.faces)
+    if len(faces) == 0:
+        return mesh, 0
+    V = np.asarray(mesh.vertices, float)
+    cn = np.asarray(mesh.face_corner_normals(), float)
+    wedge, n_w = wedges_of(mesh)
+    crease = crease_edge_mask(faces, wedge)
+    if not crease.any():
+        return mesh, 0
+    edges, face_edges, forward, _ = mesh_edges(faces)
+    per_wedge = np.bincount(wedge.ravel(), minlength=n_w)
+    ears = np.zeros(len(faces), dtype=bool)
+    for k in range(3):
+        e_in = face_edges[:, (k + 2) % 3]  # edge to corner k+1
+        e_out = face_edges[:, (k + 1) % 3]  # edge to corner k+2
+        cand = crease[e_in] & crease[e_out] & (per_wedge[wedge[:, k]] == 1)
+        if not cand.any():
+            continue
+        t = np.nonzero(cand)[0]
+        v = V[faces[t, k]]
+        ta = _crease_tangent(mesh, wedge, faces, cn, t, k, (k + 1) % 3, e_in, edges, V)
+        tb = _crease_tangent(mesh, wedge, faces, cn, t, k, (k + 2) % 3, e_out, edges, V)
+        ang = np.arccos(np.clip(np.einsum("td,td->t", ta, tb), -1, 1))
+        ears[t[ang > EAR_ANGLE]] = True
+        del v
+    ears = np.nonzero(ears)[0]
+    if len(ears) == 0:
+        return mesh, 0
+    P = V[faces[ears]]  # (n, 3, 3)
+    N = cn[ears] / np.linalg.norm(cn[ears], axis=2, keepdims=True)
+    centre = _pn_centre(P, N)
+    n_c = _unit(N.sum(axis=1))
+    new_ids = len(V) + np.arange(len(ears))
+    keep = np.ones(len(faces), dtype=bool)
+    keep[ears] = False
+    tri, tcn = [], []
+    for k in range(3):
+        a, b = (k + 1) % 3, (k + 2) % 3
+        tri.append(np.stack([faces[ears, a], faces[ears, b], new_ids], axis=1))
+        tcn.append(np.stack([cn[ears, a], cn[ears, b], n_c], axis=1))
+    lines = mesh.face_lines if mesh.face_lines is not None else np.zeros(len(faces), np.int64)
+    out = replace(
+        mesh,
+        vertices=np.concatenate([V, centre]),
+        normals=np.concatenate([np.asarray(mesh.normals, float), n_c]),
+        faces=np.concatenate([faces[keep]] + tri),
+        corner_normals=np.concatenate([cn[keep]] + tcn),
+        face_lines=np.concatenate([lines[keep]] + [lines[ears]] * 3),
+        vertex_lines=None if mesh.vertex_lines is None else np.concatenate(
+            [mesh.vertex_lines, np.zeros(len(ears), np.int64)]),
+        normal_lines=None, quads=None, face_quads=None,
+    )
+    return out, len(ears)
+
+
+def _crease_tangent(mesh, wedge, faces, cn, t, k, j, e, edges, V):
+    """Unit tangent at corner k of faces t of the crease edge towards corner j: along
+    m_A × m_B of its two sides at the vertex, oriented along the chord."""
+    from ..mesh import edge_face_table
+
+    ef = edge_face_table(np.asarray(_face_edges_of(faces)), len(edges))
+    ee = e[t]
+    other = np.where(ef[ee, 0] == t, ef[ee, 1], ef[ee, 0])
+    v = faces[t, k]
+    ko = np.argmax(faces[np.maximum(other, 0)] == v[:, None], axis=1)
+    na = cn[t, k]
+    nb = cn[np.maximum(other, 0), ko]
+    w = np.cross(na, nb)
+    c = V[faces[t, j]] - V[v]
+    wn = np.linalg.norm(w, axis=1, keepdims=True)
+    w = np.where(wn > 1e-9, w / np.maximum(wn, 1e-300), _unit(c))
+    return w * np.sign(np.einsum("td,td->t", w, c) + 1e-300)[:, None]
+
+
+def _face_edges_of(faces):
+    from ..mesh import mesh_edges
+
+    return mesh_edges(faces)[1]
+
+
+def _pn_centre(P, N):
+    """Centre control point b111 of the cubic PN triangle of corners P (n, 3, 3) and unit
+    normals N: E + (E − V)/2, E the mean of the six edge points, V of the corners; its
+    value at the barycentre is (ΣP)/27·... -- the patch point at (1/3, 1/3, 1/3)."""
+    def edge_pt(i, j):
+        w = np.einsum("nd,nd->n", P[:, j] - P[:, i], N[:, i])[:, None]
+        return (2 * P[:, i] + P[:, j] - w * N[:, i]) / 3
+
+    e = [edge_pt(i, j) for i in range(3) for j in range(3) if i != j]
+    E = sum(e) / 6
+    Vm = P.mean(axis=1)
+    b111 = E + (E - Vm) / 2
+    # cubic Bézier triangle at the barycentre: (Σ b_ijk · 6/(i!j!k!)) / 27
+    corners = P.sum(axis=1)
+    edges = sum(e)
+    return (corners + 3 * edges + 6 * b111) / 27

@@ -37,7 +37,7 @@ from . import edges as ek
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
 from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
-from .bisect import bisect_elements
+from .bisect import bisect_elements, split_ears
 from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
 from .flips import delaunay_flips
@@ -155,21 +155,24 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         ConstructionError: elements that stay folded or have no solution.
     """
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
-    flips = inserted = 0
+    flips = inserted = ears = 0
     n_input = len(mesh.vertices)
     if fallback:
         mesh, flips = _planar_flips(mesh)
+        if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
+            mesh, ears = split_ears(mesh)
     best = None
     for split_round in range(SPLIT_ROUNDS + 1):
         st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
         region, regions, rejected = (_planar_regions(st) if fallback else
                                      (np.full(len(st.faces), -1), [], 0))
         bad = np.nonzero(np.isin(out.status, BAD_STATUS) & (region < 0))[0]
-        if best is None or len(bad) < best[0]:
+        improved = best is None or len(bad) < best[0]
+        if improved:
             best = (len(bad), mesh, st, out, exact, counts, fb, region, regions, rejected,
                     inserted)
-        if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS:
-            break
+        if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS or not improved:
+            break  # done, or inserting vertices stopped helping
         report(f"inserting vertices ({split_round + 1})", 0.8)
         mesh, n = bisect_elements(mesh, st, bad)
         if n == 0:
@@ -190,6 +193,9 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if inserted:
         notes.insert(0, f"{inserted} vertices inserted (longest-edge bisection of elements "
                         "that folded; the input vertices and normals are kept)")
+    if ears:
+        notes.insert(0, f"{ears} face(s) split at an inserted centre point: their corner sat "
+                        "alone between two crease edges of a smooth crease")
     if flips:
         notes.insert(0, f"{flips} edge(s) flipped inside planar regions (Delaunay; the "
                         "vertices and the plane are unchanged)")
@@ -202,7 +208,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         jacobian_min=out.jmin, notes=tuple(notes), corner_normals=st.cn, exact=exact,
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
-        info=dict(input_vertices=n_input, inserted_vertices=inserted, flipped_edges=flips,
+        info=dict(input_vertices=n_input, inserted_vertices=inserted + ears,
+                  split_ears=ears, flipped_edges=flips,
                   face_lines=mesh.face_lines,
                   ln_not_regular_by_default=counts["default_bad"],
                   repaired_centre=counts["centre"], repaired_lengths=counts["lengths"],

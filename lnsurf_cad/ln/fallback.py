@@ -144,12 +144,25 @@ def _ribbon_twists(d0, d3, n):
 
     Returns:
         (P, 2, 3) d₁, d₂ and (P,) the residual of the conditions relative to |d|·|n|.
+
+    The five conditions have rank 3 for a linear field (elevated to a cubic) and 5 for a
+    cubic one; the least-norm step x₀ − Aᵀ(AAᵀ)⁺(Ax₀ − b) is taken on an orthonormal
+    basis of the rows (a batched QR), which is exact in both cases.
     """
     P = len(d0)
     As, bs = _ribbon_system(d0, d3, n)
     x0 = np.concatenate([(2 * d0 + d3) / 3, (d0 + 2 * d3) / 3], axis=1)
     r = np.einsum("pki,pi->pk", As, x0) - bs
-    x = x0 - np.einsum("pik,pk->pi", np.linalg.pinv(As, rcond=1e-10), r)
+    # rows of A: Q R = Aᵀ (6 × 5); the rank is read off R's diagonal
+    Q, Rm = np.linalg.qr(np.transpose(As, (0, 2, 1)))  # Q (P, 6, 5), Rm (P, 5, 5)
+    diag = np.abs(np.diagonal(Rm, axis1=1, axis2=2))
+    keep = diag > 1e-10 * np.maximum(diag.max(axis=1, keepdims=True), 1e-300)
+    # solve Rmᵀ y = r on the kept rows (triangular, batched by masking the dropped ones)
+    Rk = np.where(keep[:, :, None] & keep[:, None, :], Rm, np.eye(5))
+    rk = np.where(keep, r, 0.0)
+    y = np.linalg.solve(np.transpose(Rk, (0, 2, 1)), rk[..., None])[..., 0]
+    y = np.where(keep, y, 0.0)
+    x = x0 - np.einsum("pik,pk->pi", Q, y)
     res = np.abs(np.einsum("pki,pi->pk", As, x) - bs).max(axis=1)
     size = np.linalg.norm(np.concatenate([d0, d3], axis=1), axis=1)
     return x.reshape(P, 2, 3), res / np.maximum(size, 1e-300)

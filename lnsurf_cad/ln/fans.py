@@ -169,14 +169,24 @@ def least_change_angles(theta, is_free, weight, closed: bool, lo=MIN_ANGLE,
         out[fr] = x
         return out
 
+    # the corner angles are linear in the free angles: gaps = G x + c
+    C = np.zeros((len(corners), n))
+    wraps = np.zeros(len(corners))
+    for i, (j0, j1, wrap) in enumerate(corners):
+        C[i, j1] += 1.0
+        C[i, j0] -= 1.0
+        wraps[i] = wrap
+    G = C[:, fr]
+    fixed = np.setdiff1d(np.arange(n), fr)
+    c = C[:, fixed] @ th[fixed] + wraps
+
     def gaps(x):
-        a = full(x)
-        return np.array([a[j1] + wrap - a[j0] for j0, j1, wrap in corners])
+        return G @ x + c
 
     lo = np.broadcast_to(np.asarray(lo, float), (len(corners),))
     hi = np.broadcast_to(np.asarray(hi, float), (len(corners),))
-    cons = [{"type": "ineq", "fun": lambda x: gaps(x) - lo},
-            {"type": "ineq", "fun": lambda x: hi - gaps(x)}]
+    cons = [{"type": "ineq", "fun": lambda x: gaps(x) - lo, "jac": lambda x: G},
+            {"type": "ineq", "fun": lambda x: hi - gaps(x), "jac": lambda x: -G}]
     x0 = th[fr]
     res = minimize(lambda x: float(np.sum(w * (x - x0) ** 2)), x0, jac=lambda x: 2 * w * (x - x0),
                    constraints=cons, method="SLSQP", options={"maxiter": 200, "ftol": 1e-12})

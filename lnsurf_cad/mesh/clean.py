@@ -413,6 +413,7 @@ def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: 
     st.wedge = wedge.reshape(-1, 3)
     st.n_wedges = int(wedge.max()) + 1
     if estimated:
+        _smooth_kinked_creases(st)
         st.corner_normals = _wedge_normals(st, fn)
     else:
         _join_close_normals(st)
@@ -427,6 +428,63 @@ def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: 
                else "different normals on the two sides")
         st.notes.append(f"creases: {_count(n_e, 'edge')}, {_count(n_crease_v, 'vertex')} with "
                         f"several normals ({how}); each side keeps its own normal")
+
+
+#: at a vertex with two sides, a detected crease whose two edges meet at less than this
+#: (degrees) is dropped there: both sides' normals make the crease curve leave along one
+#: line (m_A × m_B), which cannot follow a polyline that turns sharply
+KINK_ANGLE = 135.0
+
+
+def _smooth_kinked_creases(st: _Cleaning) -> None:
+    """Join the two sides of vertices where a detected crease turns sharply (estimated
+    normals only: the crease is our guess from dihedral angles, on scans often a zigzag)."""
+    faces = st.faces
+    for _round in range(3):
+        crease = crease_edge_mask(faces, st.wedge)
+        if not crease.any():
+            return
+        edges, _fe, _fw, _c = mesh_edges(faces)
+        ce = edges[crease]
+        V = len(st.vertices)
+        deg = np.bincount(ce.ravel(), minlength=V)
+        w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
+        w_vertex[st.wedge.ravel()] = faces.ravel()
+        sides = np.bincount(w_vertex, minlength=V)
+        cand = np.nonzero((deg == 2) & (sides == 2))[0]
+        # ... and sides made of one face alone whose corner is wider than 120°: a cap
+        # standing on the crease (a scan's noise), which no regular patch can turn in
+        per_wedge = np.bincount(st.wedge.ravel(), minlength=st.n_wedges)
+        k = np.arange(3)
+        a = st.vertices[faces[:, (k + 1) % 3]] - st.vertices[faces]
+        b = st.vertices[faces[:, (k + 2) % 3]] - st.vertices[faces]
+        corner = np.arctan2(_norm(np.cross(a, b)), np.einsum("fkd,fkd->fk", a, b))
+        lonely = (per_wedge[st.wedge] == 1) & (corner > np.radians(120.0))
+        lonely &= (sides[faces] >= 2)
+        caps = np.unique(faces[lonely])
+        if len(cand) == 0 and len(caps) == 0:
+            return
+        # the two crease neighbours of each candidate vertex
+        ends = np.concatenate([ce, ce[:, ::-1]])
+        order = np.argsort(ends[:, 0], kind="stable")
+        ends = ends[order]
+        first = np.searchsorted(ends[:, 0], cand)
+        a, b = ends[first, 1], ends[first + 1, 1]
+        da = st.vertices[a] - st.vertices[cand]
+        db = st.vertices[b] - st.vertices[cand]
+        cos = np.einsum("vd,vd->v", _unit(da), _unit(db))
+        kinked = np.union1d(cand[cos > np.cos(np.radians(KINK_ANGLE))], caps)
+        if len(kinked) == 0:
+            return
+        # all corners of a kinked vertex into its first wedge
+        mask = np.isin(faces, kinked)
+        target = np.full(V, -1)
+        flat_v, flat_w = faces[mask], st.wedge[mask]
+        target[flat_v[::-1]] = flat_w[::-1]
+        st.wedge[mask] = target[faces[mask]]
+        _, w = np.unique(st.wedge, return_inverse=True)
+        st.wedge = w.reshape(-1, 3)
+        st.n_wedges = int(w.max()) + 1
 
 
 def _join_close_normals(st: _Cleaning) -> None:
@@ -497,7 +555,54 @@ def _wedge_normals(st: _Cleaning, fn: np.ndarray) -> np.ndarray:
         raise _err(st.source, f"{st.where_vertex(int(w_vertex[w]))}: estimated normal is zero "
                    "(its faces cancel out)")
     st.notes.append(NOTE_ESTIMATED)
+    wn, moved = _facing_normals(st, fn, wn)
+    if moved:
+        st.notes.append(f"{_count(moved, 'estimated normal')} turned towards all their faces "
+                        f"(within {FACING_ANGLE:g}° of each where possible)")
     return wn[st.wedge]
+
+
+#: an estimated normal is turned so that it is within this angle (degrees) of every face
+#: of its side, where it was not: the edge curves leave a vertex in its tangent plane, and
+#: a face seen from almost edge-on there closes up (a scan's sliver caps)
+FACING_ANGLE = 70.0
+
+
+def _facing_normals(st: _Cleaning, fn: np.ndarray, wn: np.ndarray):
+    """Turn the estimated wedge normals that are far from one of their faces towards the
+    centre of the smallest cone around the faces' normals (a few minimax steps: move a
+    little towards the farthest face normal), keeping the estimate where it is fine.
+
+    Estimated normals are not data (issue "estimated normals are free parameters"): this
+    only changes those that would make a face corner degenerate."""
+    w = st.wedge.ravel()
+    f = np.repeat(np.arange(len(st.faces)), 3)
+    lim = np.cos(np.radians(FACING_ANGLE))
+    dots = np.einsum("cd,cd->c", wn[w], fn[f])
+    worst = np.full(st.n_wedges, np.inf)
+    np.minimum.at(worst, w, dots)
+    todo = np.nonzero(worst < lim)[0]
+    if len(todo) == 0:
+        return wn, 0
+    sel = np.isin(w, todo)
+    ws, fs = w[sel], f[sel]
+    out = wn.copy()
+    for _step in range(60):  # sub-gradient steps of max_n min_f n·n_f, shrinking
+        d = np.einsum("cd,cd->c", out[ws], fn[fs])
+        low = np.full(st.n_wedges, np.inf)
+        np.minimum.at(low, ws, d)
+        far = d <= low[ws] + 1e-12
+        push = np.zeros_like(out)
+        np.add.at(push, ws[far], fn[fs[far]])
+        step = 0.3 * (0.93 ** _step)
+        out[todo] = _unit(out[todo] + step * _unit(push[todo]))
+    d = np.einsum("cd,cd->c", out[ws], fn[fs])
+    low = np.full(st.n_wedges, np.inf)
+    np.minimum.at(low, ws, d)
+    better = low[todo] > worst[todo]
+    wn = wn.copy()
+    wn[todo[better]] = out[todo[better]]
+    return wn, int(better.sum())
 
 
 def _check_normals(st: _Cleaning) -> None:
