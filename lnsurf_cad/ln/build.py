@@ -162,6 +162,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
             mesh, ears = split_ears(mesh)
     best = None
+    stale = 0
     for split_round in range(SPLIT_ROUNDS + 1):
         st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
         region, regions, rejected = (_planar_regions(st) if fallback else
@@ -171,8 +172,9 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         if improved:
             best = (len(bad), mesh, st, out, exact, counts, fb, region, regions, rejected,
                     inserted)
-        if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS or not improved:
-            break  # done, or inserting vertices stopped helping
+        stale = 0 if improved else stale + 1
+        if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS or stale >= 2:
+            break  # done, or inserting vertices stopped helping (two rounds)
         report(f"inserting vertices ({split_round + 1})", 0.8)
         mesh, n = bisect_elements(mesh, st, bad)
         if n == 0:

@@ -16,6 +16,7 @@ from lnsurf_cad.occ.shell import (
     polyhedral_volume,
 )
 from lnsurf_cad.occ.step import StepWriteError, read_step, read_step_shape, write_step
+from lnsurf_cad.occ.tessellate import tessellate
 from lnsurf_cad.occ.wrappers import to_build123d, to_cadquery, to_cadquery_workplane
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "polyhedral_volume",
     "read_step",
     "read_step_shape",
+    "tessellate",
     "to_build123d",
     "to_cadquery",
     "to_cadquery_workplane",
