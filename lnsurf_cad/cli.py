@@ -54,6 +54,10 @@ def _parser() -> argparse.ArgumentParser:
     ip.add_argument("--crease-angle", type=float, default=None, metavar="DEG",
                     help="meshes without normals: a dihedral angle above DEG is a crease "
                     "(default 60)")
+    ip.add_argument("--normal-tol", type=float, default=None, metavar="DEG",
+                    help="normals may move up to DEG degrees so that the edge curves run "
+                    "forward (default: 20 for estimated normals, 0 for normals from the "
+                    "file, which stay exact unless this is given)")
     ip.add_argument("--no-fallback", action="store_true",
                     help="LN elements only (the paper's scheme): triangles without a regular "
                     "LN element are folded instead of getting a G1 fallback element")
@@ -135,7 +139,7 @@ def _interpolate(args) -> int:
 
         mesh = read_mesh(args.input, strict=args.strict_input,
                          crease_angle=CREASE_ANGLE if args.crease_angle is None
-                         else args.crease_angle)
+                         else args.crease_angle, normal_tol=args.normal_tol)
         times["read"] = time.perf_counter() - t
 
         def stage(name, f):

@@ -44,6 +44,7 @@ def surface_figures(mesh, surface, exactness=None) -> dict:
             "exact_area_share": float(areas[exact].sum() / total),
         },
         "edges": {"ln": int(kinds[0]), "hermite": int(kinds[1]), "crease": int(kinds[2])},
+        "normals_changed": _normal_changes(mesh, info),
         "inserted_vertices": int(info.get("inserted_vertices", 0)),
         "flipped_edges": int(info.get("flipped_edges", 0)),
         "notes": list(surface.notes),
@@ -108,6 +109,22 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
     }
 
 
+def _normal_changes(mesh, info: dict) -> dict:
+    """How far the normals were moved for the edge curves (:mod:`lnsurf_cad.mesh.normal_fit`),
+    in degrees over the mesh's vertices, and how many corners were set back afterwards."""
+    est = getattr(mesh, "normal_estimate", None)
+    if est is None:
+        return {"vertices": 0, "max_deg": 0.0, "median_deg": 0.0, "set_back": 0}
+    dots = np.einsum("fkd,fkd->fk", mesh.face_corner_normals(), est)
+    ang = np.degrees(np.arccos(np.clip(dots, -1.0, 1.0)))
+    per_v = np.zeros(mesh.n_vertices)
+    np.maximum.at(per_v, mesh.faces.ravel(), ang.ravel())
+    moved = per_v[per_v > 0.01]
+    return {"vertices": int(len(moved)), "max_deg": float(moved.max()) if len(moved) else 0.0,
+            "median_deg": float(np.median(moved)) if len(moved) else 0.0,
+            "set_back": int(info.get("normals_set_back", 0))}
+
+
 def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) -> list[str]:
     """The command line's summary of :func:`surface_figures` and :func:`offset_figures`."""
     inp, el = figs["input"], figs["elements"]
@@ -121,6 +138,12 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
     out.append(f"  exact       {el['ln']} LN elements ({100 * el['exact_area_share']:.1f}% of "
                f"the area: linear normals, exact rational offsets), {el['fallback']} "
                "fallback elements (G1, offsets approximated)")
+    nc = figs["normals_changed"]
+    if nc["vertices"]:
+        out.append(f"  normals     {nc['vertices']} moved for the edge curves (largest "
+                   f"{nc['max_deg']:.3g}°, median {nc['median_deg']:.3g}°)"
+                   + (f"; {nc['set_back']} corners set back around folds" if nc["set_back"]
+                      else ""))
     if figs["creases"]["edges"]:
         out.append(f"  creases     {figs['creases']['edges']} crease edges at "
                    f"{figs['creases']['vertices']} vertices: one shared C0 curve each, each "

@@ -122,7 +122,7 @@ def _split_edges(mesh, st, split):
         face_lines=np.concatenate([lines[keep]] + new_lines),
         vertex_lines=None if mesh.vertex_lines is None else np.concatenate(
             [mesh.vertex_lines, np.zeros(len(split), np.int64)]),
-        normal_lines=None, quads=None, face_quads=None,
+        normal_lines=None, quads=None, face_quads=None, normal_estimate=None,
     )
     return out, len(split)
 
@@ -195,7 +195,7 @@ def split_ears(mesh):
         face_lines=np.concatenate([lines[keep]] + [lines[ears]] * 3),
         vertex_lines=None if mesh.vertex_lines is None else np.concatenate(
             [mesh.vertex_lines, np.zeros(len(ears), np.int64)]),
-        normal_lines=None, quads=None, face_quads=None,
+        normal_lines=None, quads=None, face_quads=None, normal_estimate=None,
     )
     return out, len(ears)
 

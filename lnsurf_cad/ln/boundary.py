@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .macro import _solve_or_nan
+
 PARALLEL_SIN = 1e-9  # |m1 × m2| / (|m1||m2|) below this: parallel normals (Lemma 5)
 
 # Constant KKT part of  min F(p1, p2) (27):  F = xᵀ H x - 2 gᵀ x + const,
@@ -73,9 +75,9 @@ def edge_cubics(v1: np.ndarray, v2: np.ndarray, m1: np.ndarray, m2: np.ndarray):
     poles[:, 3] = v2
     ok = ~parallel
     if ok.any():
-        sol = np.linalg.solve(K[ok], rhs[ok][..., None])[..., 0]
-        poles[ok, 1] = sol[:, 0:3]
-        poles[ok, 2] = sol[:, 3:6]
+        sol = _solve_or_nan(K[ok], rhs[ok][..., None])[..., 0]
+        poles[ok, 1] = sol[:, 0:3]  # NaN where (nearly parallel normals) K is singular:
+        poles[ok, 2] = sol[:, 3:6]  # such an edge is not usable by LN elements
     if parallel.any():
         d = v2[parallel] - v1[parallel]
         poles[parallel, 1] = v1[parallel] + d / 3

@@ -155,7 +155,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         ConstructionError: elements that stay folded or have no solution.
     """
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
-    flips = inserted = ears = 0
+    flips = inserted = ears = reverted = 0
     n_input = len(mesh.vertices)
     if fallback:
         mesh, flips = _planar_flips(mesh)
@@ -163,7 +163,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
             mesh, ears = split_ears(mesh)
     best = None
     stale = 0
-    for split_round in range(SPLIT_ROUNDS + 1):
+    last = SPLIT_ROUNDS + (mesh.normal_estimate is not None)  # (+ the normals-back round)
+    for split_round in range(last + 1):
         st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
         region, regions, rejected = (_planar_regions(st) if fallback else
                                      (np.full(len(st.faces), -1), [], 0))
@@ -171,17 +172,22 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         improved = best is None or len(bad) < best[0]
         if improved:
             best = (len(bad), mesh, st, out, exact, counts, fb, region, regions, rejected,
-                    inserted)
+                    inserted, reverted)
         stale = 0 if improved else stale + 1
-        if not fallback or len(bad) == 0 or split_round == SPLIT_ROUNDS or stale >= 2:
+        if not fallback or len(bad) == 0 or split_round == last or stale >= 2:
             break  # done, or inserting vertices stopped helping (two rounds)
-        report(f"inserting vertices ({split_round + 1})", 0.8)
+        if mesh.normal_estimate is not None:
+            report("estimated normals back around folds", 0.8)
+            mesh, n_back = _normals_back(mesh, bad)
+            reverted += n_back
+            continue
+        report(f"inserting vertices ({split_round + 1})", 0.8)  # (bisect.py)
         mesh, n = bisect_elements(mesh, st, bad)
         if n == 0:
             break
         inserted += n
     # the round with the fewest folds (inserting vertices can make it worse)
-    _, mesh, st, out, exact, counts, fb, region, regions, rejected, inserted = best
+    _, mesh, st, out, exact, counts, fb, region, regions, rejected, inserted, reverted = best
     in_region = region >= 0
     out.status[in_region] = PLANAR_REGION
     exact = exact | in_region
@@ -192,6 +198,9 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
                         "written as trimmed plane faces (exact)"
                         + (f"; {rejected} left as elements (their boundary crosses itself)"
                            if rejected else ""))
+    if reverted:
+        notes.insert(0, f"{reverted} normals set back to their estimate at the vertices of "
+                        "elements that folded with the normals chosen for the edge curves")
     if inserted:
         notes.insert(0, f"{inserted} vertices inserted (longest-edge bisection of elements "
                         "that folded; the input vertices and normals are kept)")
@@ -211,7 +220,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
         info=dict(input_vertices=n_input, inserted_vertices=inserted + ears,
-                  split_ears=ears, flipped_edges=flips,
+                  split_ears=ears, flipped_edges=flips, normals_set_back=reverted,
                   face_lines=mesh.face_lines,
                   ln_not_regular_by_default=counts["default_bad"],
                   repaired_centre=counts["centre"], repaired_lengths=counts["lengths"],
@@ -264,6 +273,20 @@ def _planar_regions(st: _State):
                         st.crease, st.cubics)
 
 
+def _normals_back(mesh, bad: np.ndarray):
+    """The mesh with the estimated normals (before :mod:`lnsurf_cad.mesh.normal_fit`) back
+    at every corner of the vertices of the elements ``bad``, and how many corners changed.
+    The normals fitted to the chords make LN elements regular far more often, but their
+    roughness can fold a fallback element whose edges are all Hermite curves."""
+    from dataclasses import replace
+
+    at = np.isin(mesh.faces, np.unique(mesh.faces[bad]))
+    cn = mesh.face_corner_normals().copy()
+    changed = at & (cn != mesh.normal_estimate).any(axis=2)
+    cn[at] = mesh.normal_estimate[at]
+    return replace(mesh, corner_normals=cn, normal_estimate=None), int(changed.sum())
+
+
 def _planar_flips(mesh):
     """Delaunay flips of the slivers inside planar regions (:mod:`.flips`)."""
     from dataclasses import replace
@@ -275,7 +298,8 @@ def _planar_flips(mesh):
                                   mesh.face_corner_normals(), wedge)
     if n == 0:
         return mesh, 0
-    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None), n
+    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
+                   normal_estimate=None), n
 
 
 def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:

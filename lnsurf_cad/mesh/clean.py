@@ -24,9 +24,13 @@ stages over one :class:`_Cleaning` state:
    faces are in different wedges at either end is a crease edge.  Estimated normals are
    computed per wedge (angle-weighted; smooth vertices refined by the quadric fit of
    :mod:`.normals`);
-7. :func:`_check_normals` -- a normal more than 90° from every face of its wedge is an
+7. :func:`_fit_normals` -- estimated normals (and given ones when ``normal_tol`` is
+   passed) are moved within ``normal_tol`` so that the chords of the smooth edges make
+   equal angles with the two tangent planes (:mod:`.normal_fit`); the largest change is
+   reported;
+8. :func:`_check_normals` -- a normal more than 90° from every face of its wedge is an
    error (the data contradict the faces);
-8. :func:`_drop_unused` -- vertices used by no face are removed.
+9. :func:`_drop_unused` -- vertices used by no face are removed.
 
 The result is a :class:`~lnsurf_cad.mesh.Mesh` with ``corner_normals`` (one unit normal
 per face corner) and ``cleaned=True``; each repair adds a note.  ``strict=True`` keeps
@@ -41,6 +45,7 @@ import numpy as np
 
 from .messages import _count, _err, _fmt_vec
 from .model import Mesh
+from .normal_fit import ESTIMATED_NORMAL_TOL, fit_normals
 from .normals import NOTE_ESTIMATED, angle_weighted_normals, estimate_normals
 from .tolerances import AREA_TOL, NORMAL_TOL, ZERO_NORMAL
 from .topology import _interior_pairs, _relative_orientation, mesh_edges
@@ -78,6 +83,7 @@ class _Cleaning:
     topology_changed: bool = False  # faces removed, vertices merged or split
     quads: np.ndarray | None = None  # (Q, 4) input quads (kept while the topology is)
     face_quads: np.ndarray | None = None
+    normal_estimate: np.ndarray | None = None  # corner normals before _fit_normals
 
     def where_face(self, f: int) -> str:
         ln = 0 if self.face_lines is None else int(self.face_lines[f])
@@ -99,7 +105,7 @@ class _Cleaning:
 
 
 def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool = False,
-               smooth_angle: float = SMOOTH_ANGLE) -> Mesh:
+               smooth_angle: float = SMOOTH_ANGLE, normal_tol: float | None = None) -> Mesh:
     """Repair a mesh for the LN construction and report every change in its notes.
 
     Args:
@@ -111,6 +117,9 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
         smooth_angle: given normals of one vertex closer than this (degrees) are joined
             into one (their mean; the change is reported).
         strict: refuse instead of repairing (:func:`~lnsurf_cad.mesh.validate_mesh`).
+        normal_tol: largest change (degrees) of a normal chosen for the edge curves
+            (:mod:`.normal_fit`); None: ``ESTIMATED_NORMAL_TOL`` for estimated normals,
+            0 (exact) for given ones.
 
     Returns:
         The cleaned :class:`Mesh` (``cleaned=True``, ``corner_normals`` set).
@@ -143,6 +152,9 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
     _orient(st, estimated=mesh.normals_estimated)
     _creases(st, estimated=mesh.normals_estimated, crease_angle=crease_angle,
              smooth_angle=smooth_angle)
+    if normal_tol is None:
+        normal_tol = ESTIMATED_NORMAL_TOL if mesh.normals_estimated else 0.0
+    _fit_normals(st, normal_tol, estimated=mesh.normals_estimated)
     _check_normals(st)
     _drop_unused(st)
     normals = np.zeros_like(st.vertices)
@@ -163,6 +175,7 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
         normal_lines=st.normal_lines,
         corner_normals=st.corner_normals,
         cleaned=True,
+        normal_estimate=st.normal_estimate,
     )
 
 
@@ -603,6 +616,51 @@ def _facing_normals(st: _Cleaning, fn: np.ndarray, wn: np.ndarray):
     wn = wn.copy()
     wn[todo[better]] = out[todo[better]]
     return wn, int(better.sum())
+
+
+def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
+    """Wedge normals moved within ``tol`` degrees for the edge curves (:mod:`.normal_fit`)."""
+    if tol <= 0:
+        return
+    faces = st.faces
+    W = st.n_wedges
+    flat_w = st.wedge.ravel()
+    first = np.full(W, -1)
+    first[flat_w[::-1]] = np.arange(len(flat_w))[::-1]
+    n0 = st.corner_normals.reshape(-1, 3)[first]
+    # the smooth edges, one row per face side: (vertex, wedge) at both ends
+    k = np.arange(3)
+    va, vb = faces.ravel(), faces[:, (k + 1) % 3].ravel()
+    wa, wb = flat_w, st.wedge[:, (k + 1) % 3].ravel()
+    key = np.sort(np.stack([wa, wb], axis=1), axis=1)
+    _, pick = np.unique(key, axis=0, return_index=True)
+    crease = crease_edge_mask(faces, st.wedge)
+    _e, face_edges, _fw, _c = mesh_edges(faces)
+    # face side (corner k -> k+1) is the edge opposite corner k+2
+    side_crease = crease[face_edges[:, (k + 2) % 3]].ravel()
+    pick = pick[~side_crease[pick]]
+    ew = np.stack([np.stack([va[pick], wa[pick]], axis=1),
+                   np.stack([vb[pick], wb[pick]], axis=1)], axis=1)
+    n, moved = fit_normals(st.vertices, faces, st.wedge, n0, ew, tol)
+    # ... but never further from one of the wedge's faces than FACING_ANGLE where the
+    # estimate was not (a face seen edge-on from its corner's tangent plane folds)
+    p = st.vertices[faces]
+    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    worst0, worst1 = np.full(W, np.inf), np.full(W, np.inf)
+    fr = np.repeat(np.arange(len(faces)), 3)
+    np.minimum.at(worst0, flat_w, np.einsum("cd,cd->c", n0[flat_w], fn[fr]))
+    np.minimum.at(worst1, flat_w, np.einsum("cd,cd->c", n[flat_w], fn[fr]))
+    back = worst1 < np.minimum(worst0, np.cos(np.radians(FACING_ANGLE)))
+    n[back], moved[back] = n0[back], 0.0
+    st.normal_estimate = st.corner_normals
+    st.corner_normals = n[st.wedge]
+    changed = moved > 0.01
+    if changed.any():
+        what = "estimated" if estimated else "given"
+        st.notes.append(
+            f"normals changed: {_count(int(changed.sum()), what + ' normal')} chosen for the "
+            f"edge curves within {tol:g}° (largest change {moved.max():.3g}°, median "
+            f"{np.median(moved[changed]):.3g}°)")
 
 
 def _check_normals(st: _Cleaning) -> None:

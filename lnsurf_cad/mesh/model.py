@@ -72,6 +72,9 @@ class Mesh:
             where a vertex has several normals (a crease): each side of the crease uses
             its own normal there.
         cleaned: the mesh is the output of :func:`lnsurf_cad.mesh.clean_mesh`.
+        normal_estimate: (F, 3, 3) the corner normals before they were chosen for the edge
+            curves (:mod:`lnsurf_cad.mesh.normal_fit`), or None: the build falls back to
+            them around elements that fold.
     """
 
     vertices: np.ndarray
@@ -88,6 +91,7 @@ class Mesh:
     face_quads: np.ndarray | None = None
     corner_normals: np.ndarray | None = None
     cleaned: bool = False
+    normal_estimate: np.ndarray | None = None
 
     def __post_init__(self):
         src = str(self.source or "")
@@ -119,6 +123,11 @@ class Mesh:
                 raise _err(src, f"corner normals have shape {cn.shape}, need {(len(f), 3, 3)}")
             set_(self, "corner_normals", np.ascontiguousarray(cn))
         set_(self, "cleaned", bool(self.cleaned))
+        if self.normal_estimate is not None:
+            ne = np.asarray(self.normal_estimate, dtype=np.float64)
+            if ne.shape != (len(f), 3, 3):
+                raise _err(src, f"normal estimate has shape {ne.shape}, need {(len(f), 3, 3)}")
+            set_(self, "normal_estimate", np.ascontiguousarray(ne))
 
     def face_corner_normals(self) -> np.ndarray:
         """(F, 3, 3) the normal used at every face corner (its own, or its vertex's)."""

@@ -13,7 +13,7 @@ from .clean import CREASE_ANGLE, clean_mesh
 
 
 def read_mesh(path, *, validate: bool = True, strict: bool = False,
-              crease_angle: float = CREASE_ANGLE) -> Mesh:
+              crease_angle: float = CREASE_ANGLE, normal_tol: float | None = None) -> Mesh:
     """Read an OBJ, PLY or STL file (by extension) and, by default, clean it.
 
     OBJ: ``v``, ``vn`` and ``f`` lines (``f v``, ``f v/vt``, ``f v//vn``,
@@ -32,6 +32,8 @@ def read_mesh(path, *, validate: bool = True, strict: bool = False,
             duplicate faces, non-manifold edges, ... are errors.
         crease_angle: dihedral angle (degrees) above which an edge is a crease, for
             meshes without normals.
+        normal_tol: largest change (degrees) of a normal chosen for the edge curves;
+            None: 20° for estimated normals, 0 for given ones (``clean_mesh``).
     """
     p = os.fspath(path)
     if not os.path.exists(p):
@@ -48,4 +50,6 @@ def read_mesh(path, *, validate: bool = True, strict: bool = False,
         raise _err(p, f"cannot read file ({exc.strerror or exc})") from None
     reader = {".obj": _read_obj, ".ply": _read_ply}.get(ext, _read_stl)
     mesh = reader(p, data, strict)
-    return clean_mesh(mesh, strict=strict, crease_angle=crease_angle) if validate else mesh
+    if not validate:
+        return mesh
+    return clean_mesh(mesh, strict=strict, crease_angle=crease_angle, normal_tol=normal_tol)
