@@ -156,8 +156,9 @@ def test_offset_of_a_plane_is_its_exact_translation(tmp_path, capsys):
 
     figs = json.loads((tmp_path / "s.json").read_text())
     assert figs["status"] == "ok" and figs["offsets"][0]["exact_area_share"] == 1.0
-    from lnsurf_cad.occ import read_step
     from OCP.BRepCheck import BRepCheck_Analyzer
+
+    from lnsurf_cad.occ import read_step
 
     shapes = dict(read_step(out))
     assert set(shapes) == {"base", "offset 1"}

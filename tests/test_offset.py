@@ -7,7 +7,6 @@ from shapes import ellipsoid_patch, icosphere, mesh, random_similarity, saddle_p
 import lnsurf_cad
 from lnsurf_cad import bernstein as bz
 from lnsurf_cad.checks import shell_edge_gap
-from lnsurf_cad.errors import ConstructionError
 from lnsurf_cad.ln.offset import forward_error, offset_family
 from lnsurf_cad.ln.sphere import spherical_triangle_patches
 

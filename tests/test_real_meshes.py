@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 
-import numpy as np
 import pytest
 
 from lnsurf_cad.cli import main

@@ -34,10 +34,10 @@ import numpy as np
 
 from ..errors import ConstructionError
 from . import edges as ek
+from .bisect import bisect_elements, split_ears
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
 from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
-from .bisect import bisect_elements, split_ears
 from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
 from .flips import delaunay_flips

@@ -257,7 +257,6 @@ def offset_shell_description(off, name: str) -> ShellDescription:
     d = off.distance
     top = _topology(off)
     T = s.n_elements
-    E = len(s.edges)
     R = len(fam.rational)
     part = approximate_part(off)
     A = 0 if part is None else len(part.elements)

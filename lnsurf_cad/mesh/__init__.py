@@ -63,6 +63,7 @@ __all__ = [
     "clean_mesh",
     "crease_edge_mask",
     "wedges_of",
+    "corner_wedges",
     "estimate_normals",
     "mesh_edges",
     "edge_face_table",

@@ -46,7 +46,7 @@ import numpy as np
 from .messages import _count, _err, _fmt_vec
 from .model import Mesh
 from .normal_fit import ESTIMATED_NORMAL_TOL, fit_normals
-from .normals import NOTE_ESTIMATED, angle_weighted_normals, estimate_normals
+from .normals import NOTE_ESTIMATED, estimate_normals
 from .tolerances import AREA_TOL, NORMAL_TOL, ZERO_NORMAL
 from .topology import _interior_pairs, _relative_orientation, mesh_edges
 from .vectors import _cross, _norm, _unit

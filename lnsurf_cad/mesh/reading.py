@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import os
 
+from .clean import CREASE_ANGLE, clean_mesh
 from .messages import _err
 from .model import Mesh
 from .obj import _read_obj
 from .ply import _read_ply
 from .stl import _read_stl
-from .clean import CREASE_ANGLE, clean_mesh
 
 
 def read_mesh(path, *, validate: bool = True, strict: bool = False,
