@@ -148,6 +148,18 @@ def test_base_surface_exact_on_shape(headless):
     assert report["placement"]["interpolation_moved"] <= 1e-9
 
 
+def test_real_mesh_object_gives_a_valid_surface(headless):
+    """Interpolate on a Mesh object imported from a real file (fuze.obj: single
+    precision, no normals, creases): valid, through every point, G1 on smooth edges."""
+    report, _ = headless
+    real = report["from_real_mesh"]
+    assert real["valid_object"] and real["shape_valid"]
+    assert real["vertex_gap"] <= 1e-9 and real["InterpolationError"] <= 1e-12
+    assert real["MaxG1Angle"] <= 1e-8
+    assert set(real["edge_uses"]) <= {"1", "2"}
+    assert "fallback" in real["Status"] and "(AllowFolds)" not in real["Status"]
+
+
 def test_library_errors_are_one_line_and_invalid(headless):
     report, log = headless
     case = report["error_case"]
@@ -162,10 +174,12 @@ def test_library_errors_are_one_line_and_invalid(headless):
         lines = [ln for ln in block.splitlines() if ln.strip() and "Recompute" not in ln
                  and not ln.strip().startswith(("(", "LNSURF_"))]
         assert len(lines) == 1 and ": " in lines[0], lines
-    # a Mesh object (estimated normals) gives a valid surface with fallback elements
+    # a Mesh object (estimated normals, chosen for the edge curves) gives a valid surface
+    # (with these normals every element of the octant is a regular LN element)
     mesh_case = report["mesh_case"]
     assert "Invalid" not in mesh_case["state"] and not mesh_case["shape_null"]
-    assert "fallback" in mesh_case["Status"]
+    assert "(AllowFolds)" not in mesh_case["Status"]
+    assert mesh_case["Status"].startswith("ok; normals estimated")
     assert report["from_mesh"]["shape_valid"] and report["from_mesh"]["g1_angle_shape"] <= 1e-8
 
 

@@ -13,6 +13,7 @@ import time
 import zipfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
 import common as C  # noqa: E402
@@ -415,15 +416,15 @@ def main(R):
     R.step("check_base")
     check_base(R, "from_file", from_file, v)
     # the same mesh as a Mesh object (single-precision points, no normals): the normals are
-    # estimated; the elements that are not regular as LN elements become G1 fallback
-    # elements, so the surface is valid and G1 (issue: Interpolate on a Mesh object)
+    # estimated (and chosen for the edge curves); any element that is not regular as an LN
+    # element becomes a G1 fallback element, so the surface is valid and G1
     R.step("from_mesh")
     from_mesh = features.makeLNSurface(mesh=mesh, doc=doc, name="FromMesh")
     R["mesh_case"] = {"state": list(from_mesh.State), "Status": from_mesh.Status,
                       "shape_null": from_mesh.Shape.isNull()}
-    if not from_mesh.isValid() or from_mesh.Shape.isNull() or "fallback" not in from_mesh.Status:
-        R.fail(f"Mesh object: expected a valid surface with fallback elements, got "
-               f"{R.data['mesh_case']}")
+    if (not from_mesh.isValid() or from_mesh.Shape.isNull() or "(AllowFolds)" in from_mesh.Status
+            or "normals estimated" not in from_mesh.Status):
+        R.fail(f"Mesh object: expected a valid, regular surface, got {R.data['mesh_case']}")
     R.step("check_base")
     check_base(R, "from_mesh", from_mesh, C.mesh_points(mesh))
     if from_file.NormalsSource != "File" or from_mesh.NormalsSource != "Estimated":
@@ -434,6 +435,29 @@ def main(R):
     from_sphere = features.makeLNSurface(mesh=sphere, doc=doc, name="FromSphereMesh")
     R.step("check_base")
     check_base(R, "from_sphere_mesh", from_sphere, C.mesh_points(sphere))
+    # a real mesh made by others (samples/real/fuze.obj, see its SOURCES.md) imported as
+    # a Mesh object: single precision, no normals, creases -- a valid surface through its
+    # points, G1 across its smooth edges (the library's figure; creases are C0)
+    R.step("from_real_mesh")
+    import Mesh
+
+    real = doc.addObject("Mesh::Feature", "FuzeMesh")
+    real.Mesh = Mesh.Mesh(os.path.join(REPO, "samples", "real", "fuze.obj"))
+    doc.recompute()
+    from_real = features.makeLNSurface(mesh=real, doc=doc, name="FromFuzeMesh")
+    shape = from_real.Shape
+    pts = C.mesh_points(real)
+    corners = np.array([(p.X, p.Y, p.Z) for p in shape.Vertexes])
+    # every mesh point is a vertex of the shell (distToShape on 3,000 faces is too slow)
+    gap = max(np.linalg.norm(corners - p, axis=1).min() for p in pts) / C.shape_size(shape)
+    info = {"valid_object": from_real.isValid(), "shape_valid": shape.isValid(),
+            "faces": len(shape.Faces), "MaxG1Angle": from_real.MaxG1Angle,
+            "InterpolationError": from_real.InterpolationError, "Status": from_real.Status,
+            "edge_uses": C.shared_edge_stats(shape), "vertex_gap": float(gap)}
+    R["from_real_mesh"] = info
+    if not (info["valid_object"] and info["shape_valid"] and gap <= 1e-9
+            and info["MaxG1Angle"] <= 1e-8 and "fallback" in from_real.Status):
+        R.fail(f"real Mesh object: {info}")
     mp = C.mesh_points(sphere)
     R["mesh_point_rounding"] = float(max(np.abs(mp - p).sum(axis=1).min() for p in 10 * sv))
     R.step("check_part_api")

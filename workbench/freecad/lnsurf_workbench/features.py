@@ -35,7 +35,7 @@ import Part
 import lnsurf_cad
 from lnsurf_cad.checks import measure_ln
 from lnsurf_cad.errors import LNSurfError
-from lnsurf_cad.ln.surface import FOLDED
+from lnsurf_cad.ln.surface import BAD_STATUS
 
 from . import icon, part_builder
 
@@ -343,7 +343,9 @@ class LNSurface(_StateMixin):
         obj.InterpolationError = figures.interpolation_error
         notes = list(getattr(surface, "notes", ()))
         status = getattr(surface, "status", None)
-        irregular = int(np.count_nonzero(status >= FOLDED)) if status is not None else 0
+        # folded / undecided / failed; fallback elements and planar regions are regular
+        irregular = (int(np.count_nonzero(np.isin(status, BAD_STATUS))) if status is not None
+                     else 0)
         if irregular:
             notes.insert(0, f"{irregular} elements not regular (AllowFolds)")
         if obj.NormalsSource == NORMALS_ESTIMATED:
