@@ -71,7 +71,7 @@ def run(src: str, tmp: str) -> dict:
 
 def row(name: str, f: dict) -> str:
     if "error" in f:
-        return f"| {name} | — | — | — | — | — | — | — | — | — | — | {f['error'][:80]} |"
+        return f"| {name} |" + " — |" * 12 + f" {f['error'][:80]} |"
     e, o = f["elements"], f["offsets"][0]
     folded = e["not_regular"]
     moved = f.get("normals_changed", {}).get("max_deg", 0.0)
@@ -79,6 +79,9 @@ def row(name: str, f: dict) -> str:
             f"{100 * e['exact_area_share']:.1f} % | {100 * o['exact_area_share']:.1f} % | "
             f"{e['fallback']:,} | {f['inserted_vertices']} | {f['creases']['edges']:,} | "
             f"{moved:.3g}° | {o['approximation_error']:.1e} ({o['approximate_faces_above_tol']}) | "
+            f"{o.get('approximation_error_regular', 0.0):.1e} "
+            f"({o.get('approximate_faces_above_tol_regular', 0)}) | "
+            f"{o['self_intersecting_elements']:,} | "
             f"{f['step_mb']:.1f} | {'none' if folded == 0 else f'{folded} FOLDED'} |")
 
 
@@ -88,8 +91,9 @@ def main() -> None:
     args = ap.parse_args()
     head = ("| input | triangles | time s | exact area (base) | exact area (offset) | "
             "fallback elements | inserted vertices | crease edges | normals moved (max) | "
-            "approx. offset error × size (faces above 1e-6) | STEP MB | folded |")
-    lines = [head, "|" + "---|" * 12]
+            "approx. offset error × size (faces above 1e-6) | the same where the offset is "
+            "regular | elements with a singular offset | STEP MB | folded |")
+    lines = [head, "|" + "---|" * 14]
     print(head)
     with tempfile.TemporaryDirectory() as tmp:
         cases = [(m, os.path.join(REAL, m)) for m in MESHES

@@ -88,8 +88,17 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
     part = approximate_part(off)
     size = max(surface.bbox_diagonal(), 1e-300)
     approx_err = 0.0 if part is None else float(part.max_error) / size
-    above = 0 if part is None else int(np.count_nonzero(
-        np.maximum(part.faces.error, part.outer_tolerance) > offset_tol * size))
+    above = above_regular = 0
+    err_regular = 0.0
+    if part is not None:
+        face_err = np.maximum(part.faces.error, part.outer_tolerance) / size  # (A, 3)
+        above = int(np.count_nonzero(face_err > offset_tol))
+        # where the offset itself is singular (1 - d·κ <= 0) no smooth face can follow it:
+        # the error on the elements with a regular offset is the approximation's own
+        regular = ~np.isin(part.elements, np.asarray(si, np.int64))
+        if regular.any():
+            err_regular = float(face_err[regular].max())
+            above_regular = int(np.count_nonzero(face_err[regular] > offset_tol))
     _label, pieces = desc.face_components()
     return {
         "distance": float(d),
@@ -101,6 +110,8 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
         "forward_error": float(err),
         "approximation_error": approx_err,
         "approximate_faces_above_tol": above,
+        "approximation_error_regular": err_regular,
+        "approximate_faces_above_tol_regular": above_regular,
         "offset_tol": float(offset_tol),
         "self_intersecting_elements": int(len(si)),
         "pieces": int(pieces),
@@ -167,6 +178,10 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
                         else f", within --offset-tol {o['offset_tol']:g} x size")
             approx = (f"; approximated elsewhere ({o['approximate_elements']} elements): "
                       f"max error {o['approximation_error']:.1e} x size{tol_note}")
+            if o["self_intersecting_elements"] and o["approximate_faces_above_tol"]:
+                approx += (f" (where the offset is regular: max error "
+                           f"{o['approximation_error_regular']:.1e} x size, "
+                           f"{o['approximate_faces_above_tol_regular']} face(s) above)")
         opened = (f"; {o['pieces']} pieces, open along creases" if o["pieces"] > 1 else "")
         out.append(f"  offset {o['distance']:<+8g} exact on {100 * o['exact_area_share']:.1f}% "
                    f"of the area (forward error {o['forward_error']:.1e} x size{bks}){approx}"
