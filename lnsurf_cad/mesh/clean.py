@@ -652,10 +652,10 @@ def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
     np.minimum.at(worst1, flat_w, np.einsum("cd,cd->c", n[flat_w], fn[fr]))
     back = worst1 < np.minimum(worst0, np.cos(np.radians(FACING_ANGLE)))
     n[back], moved[back] = n0[back], 0.0
-    st.normal_estimate = st.corner_normals
-    st.corner_normals = n[st.wedge]
     changed = moved > 0.01
     if changed.any():
+        st.normal_estimate = st.corner_normals
+        st.corner_normals = n[st.wedge]
         what = "estimated" if estimated else "given"
         st.notes.append(
             f"normals changed: {_count(int(changed.sum()), what + ' normal')} chosen for the "
