@@ -7,6 +7,7 @@ non-zero exit status, never a traceback, and never a partial or overwritten outp
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -73,6 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     ip.add_argument("--step-writer", default="native", choices=["native", "occt"],
                     help="native: written straight from the exact data, 17 digits, fast "
                     "(default); occt: OCCT's STEPCAFControl writer (12 digits, with pcurves)")
+    add_step_size_options(ip)
     ip.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
     ip.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     for hook in _extensions():
@@ -81,6 +83,39 @@ def _parser() -> argparse.ArgumentParser:
         if hasattr(hook, "register"):
             hook.register(sub)
     return p
+
+
+def add_step_size_options(parser) -> None:
+    """``--digits``: shared by ``interpolate`` and ``convert`` (an output name ending in
+    ``.stpZ`` gives gzip-compressed STEP with either writer)."""
+    parser.add_argument("--digits", type=int, default=17, metavar="N",
+                        help="significant digits of the numbers in the STEP file, 6 to 17 "
+                        "(default 17: every double reads back exactly; 12 makes files about "
+                        "a quarter smaller, the summary says how far the points moved); "
+                        "native writer only")
+
+
+def check_step_size_options(args) -> None:
+    """One-line errors for --digits outside 6..17 or with the OCCT writer."""
+    if not 6 <= args.digits <= 17:
+        raise InputError(f"--digits {args.digits}: use 6 to 17 significant digits")
+    if args.digits != 17 and args.step_writer != "native":
+        raise InputError("--digits needs the native STEP writer (OCCT's writes its own "
+                         "12 digits)")
+
+
+def step_figures(args, bodies, size: float) -> dict:
+    """What the STEP file is: digits, how far rounding moved the control points (measured
+    on the written numbers, relative to the model size), compression and bytes."""
+    from .step_writer import description_rounding_error
+
+    digits = args.digits if args.step_writer == "native" else 12
+    moved = (description_rounding_error(bodies, digits) if args.step_writer == "native"
+             else None)
+    return dict(writer=args.step_writer, digits=digits,
+                rounding_error=None if moved is None else moved / max(size, 1e-300),
+                compressed=args.output.lower().endswith(".stpz"),
+                bytes=os.path.getsize(args.output))
 
 
 def _extensions():
@@ -131,6 +166,7 @@ def _interpolate(args) -> int:
             "not linear); use --method ln for exact rational offsets"
         )
 
+    check_step_size_options(args)
     times = {}
     prog = _Progress(not args.quiet)
     try:
@@ -180,7 +216,7 @@ def _interpolate(args) -> int:
         if args.step_writer == "native":
             from .step_writer import write_step_native
 
-            write_step_native(bodies, args.output, schema=args.schema)
+            write_step_native(bodies, args.output, schema=args.schema, digits=args.digits)
         else:
             write_step(shapes, args.output, schema=args.schema)
         times["step"] = time.perf_counter() - t
@@ -193,6 +229,7 @@ def _interpolate(args) -> int:
 
         figs = surface_figures(mesh, surface, ex)
         figs["offsets"] = [offset_figures(surface, o, args.offset_tol) for o in offsets]
+        figs["step"] = step_figures(args, bodies, surface.bbox_diagonal())
         figs["times"] = times
     if not args.quiet:
         _summary(args, mesh, surface, bodies, offsets, ex, gaps, times, figs)

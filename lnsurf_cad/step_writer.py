@@ -21,7 +21,10 @@ inside FreeCAD's Python, where OCP is not available.
 
 from __future__ import annotations
 
+import contextlib
+import gzip
 import os
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
@@ -130,6 +133,53 @@ def _exp_table() -> np.ndarray:
 _EXP = _exp_table()
 
 
+#: significant digits of the REAL values being written (``write_step_native(digits=)``);
+#: set under _WRITE_LOCK for the whole write, read by the rendering threads
+_PRECISION = [17]
+_WRITE_LOCK = threading.Lock()
+COMPRESSED_SUFFIXES = (".stpz",)  # gzip-compressed STEP (FreeCAD and OCCT-based readers)
+
+
+def _round_mantissa(m: np.ndarray, e: np.ndarray, digits: int):
+    """17-digit mantissas rounded (half up) to ``digits`` significant digits, still as
+    17-digit mantissas (the trailing zeros are dropped when the text is made)."""
+    q = 10 ** (17 - digits)
+    r = (m + q // 2) // q * q
+    over = r >= 10 * _E16  # 9.99.. rounded up to 10.0
+    r = np.where(over, _E16, r)
+    return r, np.where(over & (m > 0), e + 1, e)
+
+
+def rounding_error(values: np.ndarray, digits: int) -> float:
+    """Largest |x − x rounded to ``digits`` significant digits| over ``values`` (the change
+    the file makes to them), computed with the writer's own rounding."""
+    x = np.asarray(values, dtype=np.float64).reshape(-1)
+    if digits >= 17 or len(x) == 0:
+        return 0.0
+    m, e = _mantissa_exponent(x)
+    r, e2 = _round_mantissa(m, e, digits)
+    back = r.astype(np.float64) * np.power(10.0, (e2 - 16).astype(np.float64))
+    return float(np.abs(np.abs(x) - back).max())
+
+
+def description_rounding_error(descriptions, digits: int) -> float:
+    """Largest change of a control point coordinate of the bodies when written with
+    ``digits`` significant digits (polynomial faces move by at most this much; rational
+    faces also by their weights' rounding, which is measured with the same digits)."""
+    if digits >= 17:
+        return 0.0
+    worst = 0.0
+    for d in descriptions:
+        arrays = [d.vertices, d.edge_poles] + [b.poles for b in d.blocks]
+        for a in arrays:
+            if a.size:
+                sample = a.reshape(-1)
+                if len(sample) > 200_000:  # every number is rounded alike: a large sample
+                    sample = sample[:: len(sample) // 200_000 + 1]
+                worst = max(worst, rounding_error(sample, digits))
+    return worst
+
+
 def _real_field(x: np.ndarray) -> np.ndarray:
     """STEP REAL text of each value, as a (..., 24) uint8 matrix padded with _PAD.
 
@@ -142,6 +192,8 @@ def _real_field(x: np.ndarray) -> np.ndarray:
     x = x.reshape(-1)
     n = len(x)
     m, e = _mantissa_exponent(x)
+    if _PRECISION[0] < 17:
+        m, e = _round_mantissa(m, e, _PRECISION[0])
     first = m // 10**16
     rest = m - first * 10**16
     out = np.empty((n, 24), np.uint8)
@@ -741,8 +793,11 @@ def write_step_native(
     author: str = "lnsurf-cad",
     threads: int | None = None,
     extra_faces: Mapping[str, StepFaces] | None = None,
+    digits: int = 17,
 ) -> None:
     """Write shell descriptions as named bodies into one STEP file (millimetres), atomically.
+
+    A name ending in ``.stpZ`` gives a gzip-compressed file (as FreeCAD writes and reads).
 
     Args:
         descriptions: the bodies; each becomes a PRODUCT named ``desc.name`` whose shape
@@ -756,9 +811,12 @@ def write_step_native(
         extra_faces: per body name, faces written by another STEP writer
             (:class:`~lnsurf_cad.step_fragment.StepFaces`, millimetres and radians), added
             to that body as a second, open shell.
+        digits: significant digits of every REAL (17: every double reads back exactly;
+            fewer make the file smaller and move each number by half a unit of its last
+            digit, see :func:`description_rounding_error`).
 
     Raises:
-        InputError: bad descriptions, schema, or output folder.
+        InputError: bad descriptions, schema, digits or output folder.
     """
     if isinstance(descriptions, ShellDescription):
         descriptions = [descriptions]
@@ -770,6 +828,8 @@ def write_step_native(
         raise InputError(f"unknown STEP schema {schema!r} (use one of {sorted(_SCHEMAS)})")
     for desc in descriptions:
         _check(desc)
+    if not (isinstance(digits, int) and 6 <= digits <= 17):
+        raise InputError(f"--digits {digits!r}: use 6 to 17 significant digits")
     from . import __version__
 
     schema_id, app_context, protocol = _SCHEMAS[key]
@@ -795,7 +855,9 @@ def write_step_native(
     ])
     ctx_ids = {"product": 3, "definition": 4, "units": 5}
     workers = min(2, os.cpu_count() or 1) if threads is None else max(1, threads)
-    with atomic_output(path, suffix=".step") as tmp, open(tmp, "wb", buffering=1 << 20) as raw:
+    compressed = os.fspath(path).lower().endswith(COMPRESSED_SUFFIXES)
+    with _WRITE_LOCK, _digits_set(digits), atomic_output(path, suffix=".step") as tmp, \
+            _open_out(tmp, compressed) as raw:
         f = _Out(raw, workers)
         try:
             f.write(header.encode("ascii"))
@@ -809,3 +871,18 @@ def write_step_native(
             f.write(b"ENDSEC;\nEND-ISO-10303-21;\n")
         finally:
             f.shutdown()
+
+
+@contextlib.contextmanager
+def _digits_set(digits: int):
+    _PRECISION[0] = digits
+    try:
+        yield
+    finally:
+        _PRECISION[0] = 17
+
+
+def _open_out(tmp: str, compressed: bool):
+    if compressed:  # level 6: ~4x smaller STEP text at ~20 MB/s per core
+        return gzip.open(tmp, "wb", compresslevel=6)
+    return open(tmp, "wb", buffering=1 << 20)

@@ -186,6 +186,14 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
         out.append(f"  offset {o['distance']:<+8g} exact on {100 * o['exact_area_share']:.1f}% "
                    f"of the area (forward error {o['forward_error']:.1e} x size{bks}){approx}"
                    f"{opened}{warn}")
+    st = figs.get("step")
+    if st:
+        moved = ("every number as the exact double" if st["digits"] >= 17 else
+                 f"control points moved by at most {st['rounding_error']:.1e} x size"
+                 if st["rounding_error"] is not None else "OCCT's rounding")
+        out.append(f"  step        {st['writer']} writer, {st['digits']} significant digits "
+                   f"({moved}), {st['bytes'] / 1e6:.1f} MB"
+                   + (" gzip-compressed" if st["compressed"] else ""))
     tt = ", ".join(f"{k} {v:.2f}s" for k, v in times.items())
     out.append(f"  time        {tt}")
     return out

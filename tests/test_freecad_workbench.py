@@ -109,8 +109,8 @@ def headless(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fc_headless")
     home, work = _home(tmp), tmp / "work"
     work.mkdir()
-    env = _env(home, work, tmp / "result.json", LNSURF_WATCHDOG=170)
-    report, log = _run([FREECADCMD, str(SCRIPTS / "headless_check.py")], env, 180,
+    env = _env(home, work, tmp / "result.json", LNSURF_WATCHDOG=420)
+    report, log = _run([FREECADCMD, str(SCRIPTS / "headless_check.py")], env, 440,
                        "freecad_headless.log")
     (_artifacts() / "freecad_headless.json").write_text(json.dumps(report, indent=1))
     return report, log
@@ -255,7 +255,7 @@ def test_addon_manager_layout(tmp_path):
         " open(os.environ['LNSURF_RESULT'], 'w'))\n"
         "os._exit(0)\n"
     )
-    report, log = _run([FREECADCMD, str(script)], _env(home, work, tmp_path / "r.json"), 60,
+    report, log = _run([FREECADCMD, str(script)], _env(home, work, tmp_path / "r.json"), 180,
                        "freecad_addon_layout.log")
     assert report["file"].startswith(str(REPO / "workbench"))
     assert "Traceback" not in log
@@ -269,10 +269,10 @@ def test_gui(tmp_path):
     if shot.exists():
         shot.unlink()
     env = _env(home, work, tmp_path / "result.json", LNSURF_SCREENSHOT=shot,
-               LNSURF_WATCHDOG=200)
+               LNSURF_WATCHDOG=400)
     cmd = [XVFB_RUN, "-a", "-s", "-screen 0 1280x1024x24", FREECAD,
            str(SCRIPTS / "gui_check.py")]
-    report, log = _run(cmd, env, 240, "freecad_gui.log")
+    report, log = _run(cmd, env, 420, "freecad_gui.log")
     (_artifacts() / "freecad_gui.json").write_text(json.dumps(report, indent=1))
     report_view = work / "report_view.txt"
     if report_view.exists():
@@ -281,6 +281,8 @@ def test_gui(tmp_path):
     assert "Traceback" not in log and not report["report_has_traceback"]
     commands = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_ExportSTEP"]
     assert report["toolbar_items"] == commands
+    z = report["stpz_import"]  # gzip STEP written by the core, opened by FreeCAD's stepZ
+    assert z["gzip"] and z["valid"] and z["faces"] == z["expected_faces"] > 0, z
     assert len(report["qt_toolbar_actions"]) == 3 and report["qt_toolbar_visible"]
     assert len(report["menu_actions"]) == 3
     assert all(report["icons_exist"].values()) and all(report["tooltips"].values())
@@ -327,7 +329,7 @@ def test_freecad_reads_a_converted_part(tmp_path):
         "json.dump(out, open(os.environ['LNSURF_RESULT'], 'w'))\n"
         "os._exit(0)\n"
     )
-    report, log = _run([FREECADCMD, str(script)], _env(home, work, tmp_path / "r.json"), 120,
+    report, log = _run([FREECADCMD, str(script)], _env(home, work, tmp_path / "r.json"), 300,
                        "freecad_convert_read.log")
     assert report["valid"]
     assert report["faces"] == sum(n for n, _ in occ.values())

@@ -481,9 +481,14 @@ def test_parallel_normals_on_a_perpendicular_edge_are_fine():
 
 def test_normal_against_its_faces(tmp_path):
     text = cap_obj().replace("vn 0.0 1.0 0.0", "vn 0.0 -1.0 0.0")  # normal of vertex 2
-    msg = error_of(read_mesh, write(tmp_path, "against.obj", text))
+    path = write(tmp_path, "against.obj", text)
+    msg = error_of(lambda p: read_mesh(p, strict=True), path)
     assert msg.split(": ", 1)[1].startswith("vertex 2 (line 4, normal line 9): normal")
     assert "points against all 2 adjacent faces" in msg
+    # by default it is replaced by an estimate from the faces, and the note says where
+    notes = read_mesh(path).notes
+    assert any(n.startswith("1 given normal more than 90°") and "vertex 2 (line 4, normal "
+               "line 9)" in n for n in notes), notes
 
 
 # --------------------------------------------------------------------------- bad input
@@ -742,3 +747,27 @@ def test_make_samples_writes_the_same_files(tmp_path, ms):
         np.testing.assert_allclose(new.normals, old.normals, rtol=1e-14, atol=1e-14)
         assert new.notes == old.notes
     assert (tmp_path / "bump.stl").stat().st_size == (SAMPLES / "bump.stl").stat().st_size
+
+
+def test_given_normal_against_a_face_is_replaced_and_reported(tmp_path):
+    """A given normal more than 90° from one of its faces (a CAD surface's singular point)
+    folds every G¹ interpolant there: it is replaced by an estimate, and the note says so."""
+    from lnsurf_cad.mesh import read_mesh
+
+    src = read_mesh(os.path.join(SAMPLES, "ellipsoid_octant.obj"), validate=False)
+    n = src.normals.copy()
+    v = int(src.faces[len(src.faces) // 2, 0])
+    n[v] = -n[v] + 0.1 * np.cross(n[v], [0.3, 0.5, 0.8])  # turned by about 170°
+    path = tmp_path / "flipped.obj"
+    n = n / np.linalg.norm(n, axis=1)[:, None]
+    lines = ["v " + " ".join(repr(float(x)) for x in p) for p in src.vertices]
+    lines += ["vn " + " ".join(repr(float(x)) for x in q) for q in n]
+    lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in src.faces]
+    path.write_text("\n".join(lines) + "\n")
+    mesh = read_mesh(path)
+    note = [x for x in mesh.notes if "more than 90°" in x]
+    assert len(note) == 1 and note[0].startswith("1 given normal") and f"vertex {v}" in note[0]
+    cn = mesh.face_corner_normals()
+    at = mesh.faces == v
+    assert np.all(cn[at] @ src.normals[v] > 0.99)  # back to the surface's side
+    assert np.all(cn[~at] == n[mesh.faces[~at]])

@@ -30,8 +30,7 @@ TESSELLATIONS = [
 ]
 # known to leave folded elements (measured; the issue stays open for them)
 KNOWN_FOLDS = {
-    "bunny.ply": "raw scan: 15 elements stay folded next to fold-overs and crease caps",
-    "ec_turbine-A.stp@0.01": "a tiny corner blend where the node normals turn by 180°",
+    "bunny.ply": "raw scan: 13 elements stay folded next to fold-overs and crease caps",
 }
 
 

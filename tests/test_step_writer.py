@@ -310,3 +310,86 @@ def test_freecad_reads_and_writes(descs, written, tmp_path):
     # FreeCAD's Python wrote the same geometry (timestamps aside)
     strip = lambda p: Path(p).read_text("ascii").split("DATA;", 1)[1]  # noqa: E731
     assert strip(out) == strip(written)
+
+
+# --- size options: fewer digits, gzip (.stpZ) ---------------------------------------------
+
+
+def test_fewer_digits_round_every_real_and_report_the_change(descs, tmp_path):
+    path = tmp_path / "d12.step"
+    write_step_native(list(descs), path, digits=12)
+    text = path.read_text()
+    reals = re.findall(r"-?\d\.(\d*)(?:E-?\d+)?(?=[,)])", text.split("DATA;")[1])
+    assert reals and max(len(f) for f in reals) <= 11  # 1 + 11 digits
+    full = tmp_path / "d17.step"
+    write_step_native(list(descs), full)
+    assert max(len(f) for f in re.findall(r"-?\d\.(\d*)", full.read_text())) == 16
+    assert path.stat().st_size < 0.95 * full.stat().st_size
+    moved = step_writer.description_rounding_error(descs, 12)
+    size = max(d.bbox_diagonal() for d in descs)
+    assert 0 < moved <= 5e-12 * size
+    # the bound is the real change: a value and its 12-digit text
+    x = np.array([1.234567890123456, -98765.43210987654, 3.0])
+    step_writer._PRECISION[0] = 12
+    try:
+        back = np.array([float(s) for s in step_writer._real_str(x)])
+    finally:
+        step_writer._PRECISION[0] = 17
+    assert np.abs(back - x).max() == pytest.approx(step_writer.rounding_error(x, 12), rel=1e-6)
+    with pytest.raises(InputError, match="6 to 17"):
+        write_step_native(list(descs), tmp_path / "bad.step", digits=4)
+    assert not (tmp_path / "bad.step").exists()
+
+
+@needs_occ
+def test_digits_12_and_stpz_read_back_by_occt(descs, tmp_path):
+    from lnsurf_cad.occ import read_step
+    from lnsurf_cad.occ.shell import evaluate_faces
+
+    uv = np.random.default_rng(5).random((5, 2))
+    for name, digits in [("d12.step", 12), ("z17.stpZ", 17), ("z12.stpZ", 12)]:
+        path = tmp_path / name
+        write_step_native(list(descs), path, digits=digits)
+        assert (path.read_bytes()[:2] == b"\x1f\x8b") == name.endswith(".stpZ")
+        bodies = read_step(path)
+        assert [n for n, _ in bodies] == [d.name for d in descs]
+        for (_, shape), desc in zip(bodies, descs, strict=True):
+            got = evaluate_faces(shape, uv)
+            want = np.concatenate([
+                _bezier_surface_eval(b.poles, b.weights,
+                                     np.broadcast_to(uv, (b.n_faces,) + uv.shape))
+                for b in desc.blocks])
+            err = np.abs(got - want).max() / desc.bbox_diagonal()
+            assert err < (1e-14 if digits == 17 else 1e-10), (name, desc.name, err)
+    assert (tmp_path / "z12.stpZ").stat().st_size < 0.4 * (tmp_path / "d12.step").stat().st_size
+
+
+@needs_occ
+def test_cli_digits_and_stpz(tmp_path, capsys):
+    import json
+
+    from lnsurf_cad.cli import main
+    from lnsurf_cad.occ import read_step
+
+    src = str(REPO / "samples" / "ellipsoid_octant.obj")
+    out, js = tmp_path / "o.stpZ", tmp_path / "s.json"
+    assert main(["interpolate", src, "-o", str(out), "--offset", "2", "--digits", "12",
+                 "--summary-json", str(js)]) == 0
+    text = capsys.readouterr().out
+    line = [ln for ln in text.splitlines() if ln.startswith("  step ")]
+    assert len(line) == 1 and "12 significant digits" in line[0] and "gzip" in line[0]
+    st = json.loads(js.read_text())["step"]
+    assert st["digits"] == 12 and st["compressed"] and st["bytes"] == out.stat().st_size
+    assert 0 < st["rounding_error"] < 1e-11
+    assert [n for n, _ in read_step(out)] == ["base", "offset 2"]
+    for bad, msg in [(["--digits", "5"], "use 6 to 17"),
+                     (["--digits", "12", "--step-writer", "occt"], "native STEP writer")]:
+        code = main(["interpolate", src, "-o", str(tmp_path / "x.step")] + bad)
+        err = capsys.readouterr().err.strip()
+        assert code != 0 and msg in err and len(err.splitlines()) == 1
+        assert not (tmp_path / "x.step").exists()
+    # the OCCT writer compresses too
+    assert main(["interpolate", src, "-o", str(tmp_path / "w.stpZ"), "--step-writer",
+                 "occt", "-q"]) == 0
+    assert (tmp_path / "w.stpZ").read_bytes()[:2] == b"\x1f\x8b"
+    assert [n for n, _ in read_step(tmp_path / "w.stpZ")] == ["base"]

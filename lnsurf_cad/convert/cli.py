@@ -64,6 +64,9 @@ def register(subparsers) -> None:
                    "from the exact data (17 digits, fast), kept faces through OCCT's writer "
                    "as a second shell of their body; occt: everything through OCCT shells "
                    "and its STEP writer")
+    from ..cli import add_step_size_options
+
+    add_step_size_options(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no summary")
     p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
     p.set_defaults(handler=run)
@@ -111,6 +114,7 @@ def run(args) -> int:
     """Handler of ``lnsurf-cad convert``; returns the exit status."""
     from pathlib import Path
 
+    from ..cli import check_step_size_options
     from ..occ.sampling import (
         OccShape,
         face_window,
@@ -118,6 +122,7 @@ def run(args) -> int:
         shape_faces,
     )
 
+    check_step_size_options(args)
     if not (args.tol > 0 and np.isfinite(args.tol)):
         raise InputError(f"--tol must be a positive number, got {args.tol}")
     out = Path(args.output)
@@ -210,7 +215,8 @@ def _run(args, src, label, out, times, prog) -> int:
 
         extra = {name: step_faces(shapes) for name, shapes in kept_shapes.items()
                  if any(s is not None for s in shapes)}
-        write_step_native(descs, out, schema=args.schema, extra_faces=extra)
+        write_step_native(descs, out, schema=args.schema, extra_faces=extra,
+                          digits=args.digits)
     else:
         bodies = []
         for desc in descs:

@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import ConstructionError
 from . import edges as ek
 from .bisect import bisect_elements, split_ears
+from .corner_symmetry import symmetric_cubics
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
 from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
@@ -103,6 +104,7 @@ class _State:
                     self.faces[t] == self.edges[:, end, None], axis=1)
         self.kind = np.where(self.crease, ek.CREASE, ek.LN)
         self.ln_cubics, self.ln_usable, self.parallel = self.ln_edge_curves()
+        self.symmetry = (0.0, 0.0)
         self.cubics = self.ln_cubics.copy()
 
     def corner_m(self, tris) -> np.ndarray:
@@ -224,6 +226,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
                   face_lines=mesh.face_lines,
                   ln_not_regular_by_default=counts["default_bad"],
                   repaired_centre=counts["centre"], repaired_lengths=counts["lengths"],
+                  symmetric_ends=counts["symmetric_ends"],
                   fallback_without_ln_edges=int(np.count_nonzero(
                       ~st.ln_ok & (out.status == FALLBACK))),
                   demoted=fb.get("demoted", 0)),
@@ -306,27 +309,17 @@ def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:
     """LN elements for the triangles whose edges allow them; repairs; counts for notes."""
     tris = np.nonzero(st.ln_ok)[0]
     counts = {"tried": len(tris), "default_bad": 0, "centre": 0, "lengths": 0, "flat": 0,
-              "length_search_skipped": 0}
+              "length_search_skipped": 0, "symmetric_ends": 0}
     if len(tris) == 0:
         return counts
-    fixed = element_fixed(st.ln_cubics, st.face_edges[tris], st.forward[tris])
-    m = st.corner_m(tris)
-    if repair:
-        p, pn, status, resid, jmin, alpha = solve_with_centre(fixed, m, st.alpha[tris])
-        st.alpha[tris] = alpha
-    else:
-        n4 = np.concatenate([m, m.mean(axis=1, keepdims=True)], axis=1)
-        p, pn, status, resid, jmin = solve_and_certify(fixed, n4)
-    flat = st.parallel[st.face_edges[tris]].all(axis=1)
-    if flat.any():
-        f = tris[flat]
-        p[flat], pn[flat], status[flat], jmin[flat] = flat_patches(st.V[st.faces[f]],
-                                                                  st.corner_m(f))
-        resid[flat] = 0.0
-        counts["flat"] = int(flat.sum())
+    res = _solve_ln(st, tris, repair)
+    counts["default_bad"] = int(np.count_nonzero(res[2] != REGULAR))
+    if repair and st.fallback:
+        res, counts["symmetric_ends"] = _symmetric_corners(st, tris, res)
+    p, pn, status, resid, jmin, alpha = res
+    st.alpha[tris] = alpha
     out.patches[tris], out.pn[tris], out.status[tris] = p, pn, status
     out.resid[tris], out.jmin[tris] = resid, jmin
-    counts["default_bad"] = int(np.count_nonzero(status != REGULAR))
     counts["centre"] = int(np.count_nonzero(status == REPAIRED_CENTRE))
     left = int(np.isin(out.status[tris], (FOLDED, UNDECIDED)).sum())
     if repair and left:
@@ -336,6 +329,60 @@ def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:
         else:
             counts["length_search_skipped"] = left
     return counts
+
+
+def _solve_ln(st: _State, tris: np.ndarray, repair: bool):
+    """LN elements ``tris`` from the current LN edge cubics (flat ones exactly):
+    patches, sub-patch normals, status, residual, jmin and the centre weights α."""
+    fixed = element_fixed(st.ln_cubics, st.face_edges[tris], st.forward[tris])
+    m = st.corner_m(tris)
+    if repair:
+        p, pn, status, resid, jmin, alpha = solve_with_centre(fixed, m, st.alpha[tris])
+    else:
+        alpha = st.alpha[tris]
+        n4 = np.concatenate([m, np.einsum("ti,tid->td", alpha, m)[:, None]], axis=1)
+        p, pn, status, resid, jmin = solve_and_certify(fixed, n4)
+    flat = st.parallel[st.face_edges[tris]].all(axis=1)
+    if flat.any():
+        f = tris[flat]
+        p[flat], pn[flat], status[flat], jmin[flat] = flat_patches(st.V[st.faces[f]],
+                                                                  st.corner_m(f))
+        resid[flat] = 0.0
+    return p, pn, status, resid, jmin, alpha
+
+
+def _symmetric_corners(st: _State, tris: np.ndarray, res):
+    """Around the vertices of LN elements that fold with the edge cubics (26)–(27), move
+    the free end tangents of the LN edges to make the corners symmetric
+    (:mod:`.corner_symmetry`), re-solve, and keep the change if fewer elements fold.
+    Ends that would make a curve run backwards keep the curve (26)–(27).
+    Returns the (possibly new) solution and the number of edge ends moved."""
+    good = np.isin(res[2], LN_GOOD)
+    if good.all():
+        return res, 0
+    at_bad = np.zeros(len(st.V), dtype=bool)
+    at_bad[st.faces[tris[~good]].ravel()] = True
+    E = len(st.edges)
+    movable = (at_bad[st.edges] & (st.ln_usable & ~st.parallel)[:, None])
+    near = tris[at_bad[st.faces[tris]].any(axis=1)]
+    cub, _, _ = symmetric_cubics(st.V, st.faces, st.face_edges, st.edges, st.ln_cubics,
+                                 st.end_normals(np.arange(E)), st.corner_m(near), near,
+                                 movable)
+    keep = movable.any(axis=1) & (ek.forward_margin(cub) > ek.FORWARD_MIN)
+    if not keep.any():
+        return res, 0
+    old = st.ln_cubics.copy()
+    st.ln_cubics[keep] = cub[keep]
+    hit = np.nonzero(keep[st.face_edges[tris]].any(axis=1))[0]  # positions in tris
+    new = _solve_ln(st, tris[hit], True)
+    if np.isin(new[2], LN_GOOD).sum() <= good[hit].sum():
+        st.ln_cubics = old
+        return res, 0
+    out = tuple(a.copy() for a in res)
+    for a, b in zip(out, new, strict=True):
+        a[hit] = b
+    st.cubics = st.ln_cubics.copy()
+    return out, int(movable[keep].sum())
 
 
 def _wedge_elements(st: _State):
@@ -486,6 +533,8 @@ def _notes(st: _State, out: _Elements, exact, counts, fb) -> list[str]:
             f"{counts['default_bad']} LN element(s) not regular with the paper's defaults; "
             f"repaired by tilting the centre normal: {counts['centre']}, by rescaling "
             f"vertex normals: {counts['lengths']}"
+            + (f"; {counts['symmetric_ends']} edge-curve end tangents moved to make "
+               "corners symmetric" if counts["symmetric_ends"] else "")
         )
     if counts["length_search_skipped"] and not st.fallback:
         n = counts["length_search_skipped"]

@@ -152,6 +152,8 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
     _orient(st, estimated=mesh.normals_estimated)
     _creases(st, estimated=mesh.normals_estimated, crease_angle=crease_angle,
              smooth_angle=smooth_angle)
+    if not mesh.normals_estimated:
+        _reversed_given_normals(st)
     if normal_tol is None:
         normal_tol = ESTIMATED_NORMAL_TOL if mesh.normals_estimated else 0.0
     _fit_normals(st, normal_tol, estimated=mesh.normals_estimated)
@@ -616,6 +618,47 @@ def _facing_normals(st: _Cleaning, fn: np.ndarray, wn: np.ndarray):
     wn = wn.copy()
     wn[todo[better]] = out[todo[better]]
     return wn, int(better.sum())
+
+
+def _reversed_given_normals(st: _Cleaning) -> None:
+    """Given normals more than 90° from one of the faces of their side are replaced by an
+    estimate from those faces (reported).
+
+    The edge curves leave a vertex in its tangent plane along the chords projected onto
+    it; for a face more than 90° from the normal the projection reverses the face's
+    corner, so every G¹ surface through the mesh with that normal folds there.  Such
+    normals come from singular points of CAD surfaces (apexes, collapsed sides of tiny
+    blends: ``ec_turbine-A.stp`` has normals turned by 180° within one face).
+    """
+    faces = st.faces
+    p = st.vertices[faces]
+    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    dots = np.einsum("fkd,fd->fk", st.corner_normals, fn)
+    worst = np.full(st.n_wedges, np.inf)
+    np.minimum.at(worst, st.wedge.ravel(), dots.ravel())
+    bad = worst < 0
+    if not bad.any():
+        return
+    acc = np.zeros((st.n_wedges, 3))
+    for k in range(3):
+        a = p[:, (k + 1) % 3] - p[:, k]
+        b = p[:, (k + 2) % 3] - p[:, k]
+        ang = np.arctan2(_norm(_cross(a, b)), np.einsum("ij,ij->i", a, b))
+        np.add.at(acc, st.wedge[:, k], fn * ang[:, None])
+    wn = np.zeros((st.n_wedges, 3))
+    first = np.full(st.n_wedges, -1)
+    first[st.wedge.ravel()[::-1]] = np.arange(st.wedge.size)[::-1]
+    wn[:] = st.corner_normals.reshape(-1, 3)[first]
+    wn[bad] = _unit(acc[bad])
+    wn, _ = _facing_normals(st, fn, wn)
+    at = bad[st.wedge]
+    st.corner_normals = np.where(at[..., None], wn[st.wedge], st.corner_normals)
+    f, k = (int(x) for x in np.argwhere(at)[0])
+    v = int(faces[f, k])
+    st.notes.append(
+        f"{_count(int(bad.sum()), 'given normal')} more than 90° from one of the faces around them "
+        f"(first at {st.where_vertex(v, normal=True)}; singular points of a CAD surface?) "
+        "replaced by estimates from the faces: the surface does not take those normals")
 
 
 def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:

@@ -94,7 +94,7 @@ def read_shape(path: str | os.PathLike) -> TopoDS_Shape:
         if not BRepTools.Read_s(shape, str(p), BRep_Builder()) or shape.IsNull():
             raise InputError(f"{p}: OCCT cannot read this BREP file")
         return shape
-    if ext in (".step", ".stp"):
+    if ext in (".step", ".stp", ".stpz"):
         from lnsurf_cad.occ.step import read_step_shape
 
         return read_step_shape(p)

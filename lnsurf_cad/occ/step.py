@@ -208,6 +208,8 @@ def write_step(
             status = writer.Write(str(tmp))
         if status != IFSelect_ReturnStatus.IFSelect_RetDone or not tmp.is_file():
             raise StepWriteError(f"cannot write {path}: OCCT STEP writer failed ({status})")
+        if _compressed(path):
+            _gzip_in_place(tmp)
         os.replace(tmp, path)
     except BaseException as exc:
         with contextlib.suppress(OSError):
@@ -216,6 +218,48 @@ def write_step(
             raise  # our own errors, KeyboardInterrupt, ...
         raise StepWriteError(f"cannot write {path}: {exc}") from exc  # OS or OCCT error
     return path
+
+
+def _compressed(path: Path) -> bool:
+    return path.name.lower().endswith(".stpz")
+
+
+def _gzip_in_place(tmp: Path) -> None:
+    """Compress the file ``tmp`` with gzip (the ``.stpZ`` form FreeCAD reads)."""
+    import gzip
+    import shutil
+
+    packed = tmp.with_name(tmp.name + ".gz")
+    try:
+        with open(tmp, "rb") as src, gzip.open(packed, "wb", compresslevel=6) as dst:
+            shutil.copyfileobj(src, dst, 1 << 20)
+        os.replace(packed, tmp)
+    finally:
+        with contextlib.suppress(OSError):
+            packed.unlink()
+
+
+@contextlib.contextmanager
+def _plain(path: Path):
+    """The path OCCT should read: ``path`` itself, or for a gzip-compressed STEP
+    (``.stpZ``, or any file starting with the gzip magic) a temporary uncompressed copy."""
+    with open(path, "rb") as fh:
+        magic = fh.read(2)
+    if magic != b"\x1f\x8b":
+        yield str(path)
+        return
+    import gzip
+    import shutil
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="lnsurf-stpz-") as d:
+        plain = os.path.join(d, path.stem + ".step")
+        try:
+            with gzip.open(path, "rb") as src, open(plain, "wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+        except (OSError, EOFError) as exc:
+            raise InputError(f"STEP file {path}: not a readable gzip file ({exc})") from exc
+        yield plain
 
 
 def _label_name(label: TDF_Label) -> str:
@@ -260,10 +304,10 @@ def read_step(path: str | os.PathLike) -> list[tuple[str, TopoDS_Shape]]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"STEP file {path} does not exist")
-    with _quiet(), _static_params({"xstep.cascade.unit": "MM"}):
+    with _quiet(), _static_params({"xstep.cascade.unit": "MM"}), _plain(path) as plain:
         reader = STEPCAFControl_Reader()
         reader.SetNameMode(True)
-        if reader.ReadFile(str(path)) != IFSelect_ReturnStatus.IFSelect_RetDone:
+        if reader.ReadFile(plain) != IFSelect_ReturnStatus.IFSelect_RetDone:
             raise InputError(f"STEP file {path}: OCCT cannot read it")
         doc, shape_tool = _new_document()
         if not reader.Transfer(doc):
@@ -285,9 +329,9 @@ def read_step_shape(path: str | os.PathLike) -> TopoDS_Shape:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"STEP file {path} does not exist")
-    with _quiet(), _static_params({"xstep.cascade.unit": "MM"}):
+    with _quiet(), _static_params({"xstep.cascade.unit": "MM"}), _plain(path) as plain:
         reader = STEPControl_Reader()
-        if reader.ReadFile(str(path)) != IFSelect_ReturnStatus.IFSelect_RetDone:
+        if reader.ReadFile(plain) != IFSelect_ReturnStatus.IFSelect_RetDone:
             raise InputError(f"STEP file {path}: OCCT cannot read it")
         reader.TransferRoots()
         shape = reader.OneShape()
