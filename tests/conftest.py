@@ -18,3 +18,15 @@ def pytest_collection_modifyitems(config, items):
         name = item.module.__name__.rsplit(".", 1)[-1]
         if name in _ONE_WORKER:
             item.add_marker(pytest.mark.xdist_group(name))
+
+# Under pytest-xdist the workers share the 2 cores: one BLAS/OpenMP thread each, or the
+# threads oversubscribe them (measured: the real-mesh tests ran 2-5x slower).
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit/scipy stacks
+        pass

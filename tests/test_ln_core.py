@@ -176,9 +176,9 @@ def test_certificate_detects_a_fold_and_proves_regularity():
 
 
 def test_coarse_octant_gets_fallback_elements_the_paper_scheme_refuses():
-    """Three triangles over an ellipsoid octant cannot be made regular LN elements
-    (ln-regularity.md): without fallback elements (the paper's scheme) the build refuses
-    with the elements named; by default they become regular G1 fallback elements."""
+    """Three triangles over an ellipsoid octant cannot be made regular LN elements by the
+    paper's scheme (ln-regularity.md): without fallback elements it refuses with the
+    elements named; by default they are regular (LN or G1 fallback elements)."""
     a = np.array([3.5, 5.0, 7.5])
     P = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
     P = P / np.linalg.norm(P / a, axis=1, keepdims=True)  # on the ellipsoid
@@ -193,7 +193,10 @@ def test_coarse_octant_gets_fallback_elements_the_paper_scheme_refuses():
     s = lnsurf_cad.interpolate(m, fallback=False, allow_folds=True)
     assert (s.status >= FOLDED).any()
     s = lnsurf_cad.interpolate(m)
-    assert (s.status == FALLBACK).all() and not s.exact.any()
+    # the corner-symmetric end tangents make two of the three LN elements regular; the
+    # third becomes a fallback element
+    assert (s.status == FALLBACK).sum() == 1 and s.exact.sum() == 2
+    assert s.info["symmetric_ends"] > 0 and not np.isin(s.status, [FOLDED]).any()
     ex = measure_ln(s)
     assert ex.interpolation_error <= 1e-12 and ex.normal_angle <= 1e-10
     assert ex.g1_angle <= 1e-8 and ex.position_gap <= 1e-12

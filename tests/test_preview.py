@@ -148,8 +148,8 @@ def test_broken_surface_breaks_the_stripes(tmp_path):
 
 
 def _coarse_folding_mesh():
-    """Three triangles over an ellipsoid octant: too coarse, one element stays folded
-    (the case of tests/test_cli.py)."""
+    """Three triangles over an ellipsoid octant: too coarse, elements fold with the
+    paper's scheme (the case of tests/test_cli.py)."""
     from lnsurf_cad.mesh import Mesh
 
     a = np.array([3.5, 5.0, 7.5])
@@ -161,8 +161,8 @@ def _coarse_folding_mesh():
 def test_flagged_elements_are_outlined_in_red(tmp_path):
     from lnsurf_cad.preview.render import render_scene
 
-    mesh = _coarse_folding_mesh()
-    surface = lnsurf_cad.interpolate(mesh, allow_folds=True)
+    mesh = _coarse_folding_mesh()  # the paper's scheme only: elements stay folded
+    surface = lnsurf_cad.interpolate(mesh, allow_folds=True, fallback=False)
     flagged = np.nonzero(surface.status >= 3)[0]
     assert len(flagged)
     scene = scene_from_surface(surface, mesh)
@@ -178,7 +178,8 @@ def test_flagged_elements_are_outlined_in_red(tmp_path):
     src = tmp_path / "coarse.obj"
     write_obj(src, mesh)
     page = tmp_path / "coarse.html"
-    assert main(["report", str(src), "--allow-folds", "-o", str(page), "-q"]) == 0
+    assert main(["report", str(src), "--allow-folds", "--no-fallback", "-o", str(page),
+                 "-q"]) == 0
     figs = _figures(page.read_text(encoding="utf-8"))
     assert figs["elements"]["flagged"] == len(flagged)
     assert figs["worst_elements"]["by_jacobian"][0]["element"] in flagged.tolist()

@@ -86,21 +86,21 @@ def test_real_input_gives_a_valid_g1_surface_and_offset(case, tmp_path, capsys):
     shapes = dict(read_step(out))
     assert set(shapes) == {"base", f"offset {d:g}"}
     assert all(BRepCheck_Analyzer(sh).IsValid() for sh in shapes.values())
-    # free edges only on the mesh's own boundary: no cracks
-    _, _, _, counts = mesh_edges(mesh.faces)
-    from OCP.ShapeAnalysis import ShapeAnalysis_FreeBounds
-    from OCP.TopAbs import TopAbs_EDGE
-    from OCP.TopExp import TopExp_Explorer
+    # free edges only on the mesh's own boundary: no cracks (topologically: edges of the
+    # shell with one face; an inserted vertex on a boundary edge adds one)
+    from OCP.BRep import BRep_Tool
+    from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE
+    from OCP.TopExp import TopExp
+    from OCP.TopoDS import TopoDS
+    from OCP.TopTools import TopTools_IndexedDataMapOfShapeListOfShape
 
-    free = ShapeAnalysis_FreeBounds(shapes["base"], 1e-7 * size).GetOpenWires()
-    n_free = 0
-    ex_ = TopExp_Explorer(free, TopAbs_EDGE)
-    while ex_.More():
-        n_free += 1
-        ex_.Next()
-    if (counts == 1).sum() == 0:
-        assert n_free == 0
-    else:
-        assert n_free >= 1 and figs["input"]["triangles"] == mesh.n_faces
+    _, _, _, counts = mesh_edges(mesh.faces)
+    edge_faces = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shapes["base"], TopAbs_EDGE, TopAbs_FACE, edge_faces)
+    n_free = sum(edge_faces.FindFromIndex(i).Size() == 1
+                 and not BRep_Tool.Degenerated_s(TopoDS.Edge_s(edge_faces.FindKey(i)))
+                 for i in range(1, edge_faces.Extent() + 1))
+    n_boundary = int((counts == 1).sum())
+    assert n_boundary <= n_free <= n_boundary + figs["inserted_vertices"], (n_free, n_boundary)
     off = figs["offsets"][0]
     assert 0.0 <= off["exact_area_share"] <= 1.0 and off["forward_error"] <= 1e-12

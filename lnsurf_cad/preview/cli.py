@@ -137,6 +137,8 @@ def _mesh_options(p) -> None:
     p.add_argument("--allow-folds", action="store_true",
                    help="mesh input: show the surface even if elements stay folded (they are "
                    "outlined in red)")
+    p.add_argument("--no-fallback", action="store_true",
+                   help="mesh input: LN elements only (the paper's scheme), as in interpolate")
 
 
 def _look(args, prefix: str = "") -> dict:
@@ -200,7 +202,8 @@ def _interpolate_in_memory(args) -> dict:
         raise InputError("--offset: LINNOR surfaces have no exactly rational offsets; use "
                          "--method ln")
     t = time.perf_counter()
-    surface = interpolate(mesh, method=args.method, allow_folds=args.allow_folds)
+    surface = interpolate(mesh, method=args.method, allow_folds=args.allow_folds,
+                          fallback=not args.no_fallback)
     times["core"] = time.perf_counter() - t
     bodies = [surface.to_shell_description("base")]
     offsets = []

@@ -151,27 +151,6 @@ def main(R):
     if len(R.data["export"]["names"]) != 2:
         R.fail(f"export names {R.data['export']}")
 
-    R.step("stpZ")  # lnsurf-cad's gzip STEP (name ending in .stpZ) through FreeCAD's stepZ
-    import stepZ
-
-    from lnsurf_cad import interpolate, read_mesh
-    from lnsurf_cad.step_writer import write_step_native
-
-    surface = interpolate(read_mesh(obj_path))
-    zpath = os.path.join(TMP, "octant_lnsurf.stpZ")
-    write_step_native([surface.to_shell_description("base")], zpath, digits=12)
-    zdoc = FreeCAD.newDocument("StpZ")
-    stepZ.insert(zpath, zdoc.Name)
-    shapes = [o for o in zdoc.Objects if hasattr(o, "Shape") and not o.Shape.isNull()]
-    R["stpz_import"] = {"gzip": open(zpath, "rb").read(2) == b"\x1f\x8b",
-                        "faces": max((len(o.Shape.Faces) for o in shapes), default=0),
-                        "expected_faces": surface.to_shell_description("base").n_faces,
-                        "valid": all(o.Shape.isValid() for o in shapes),
-                        "area": max((o.Shape.Area for o in shapes), default=0.0)}
-    FreeCAD.closeDocument(zdoc.Name)
-    FreeCAD.setActiveDocument(doc.Name)
-    Gui.activateDocument(doc.Name)
-
     R.step("error")
     bad = os.path.join(TMP, "bad_gui.obj")
     with open(bad, "w") as fh:
@@ -245,6 +224,25 @@ def main(R):
         fh.write(text)
     if R.data["report_has_traceback"]:
         R.fail("Traceback in the report view")
+
+    R.step("stpZ")  # lnsurf-cad's gzip STEP (name ending in .stpZ) through FreeCAD's stepZ
+    import stepZ
+
+    from lnsurf_cad import interpolate, read_mesh
+    from lnsurf_cad.step_writer import write_step_native
+
+    surface = interpolate(read_mesh(obj_path))
+    zpath = os.path.join(TMP, "octant_lnsurf.stpZ")
+    write_step_native([surface.to_shell_description("base")], zpath, digits=12)
+    zdoc = FreeCAD.newDocument("StpZ")
+    stepZ.insert(zpath, zdoc.Name)
+    shapes = [o for o in zdoc.Objects if hasattr(o, "Shape") and not o.Shape.isNull()]
+    R["stpz_import"] = {"gzip": open(zpath, "rb").read(2) == b"\x1f\x8b",
+                        "faces": max((len(o.Shape.Faces) for o in shapes), default=0),
+                        "expected_faces": surface.to_shell_description("base").n_faces,
+                        "valid": all(o.Shape.isValid() for o in shapes),
+                        "area": max((o.Shape.Area for o in shapes), default=0.0)}
+    FreeCAD.closeDocument(zdoc.Name)
 
 
 C.Results().run(main)
