@@ -23,7 +23,8 @@ chosen by one sparse least-squares problem over the whole mesh,
 
     min Σ_corners (a_c + Σ ∂a_c/∂s · s)² / σ_c²  +  μ Σ_ends (3|w| s / |x⁰|)²,
 
-σ_c = |x_a||N_b| + |x_b||N_a| making the equations scale free, with each end's relative
+σ_c = |x_a||N_b| + |x_b||N_a| making the equations scale free (solved directly through
+its sparse normal equations), with each end's relative
 tangent change then clipped to ``MAX_CHANGE``.  The curves stay LN edges for the same
 normals, so both neighbouring elements (LN or fallback) still meet G¹ (Proposition 8).
 """
@@ -103,10 +104,11 @@ def symmetric_cubics(V, faces, face_edges, edges, cubics, end_m, corner_m, eleme
                     wn / np.maximum(np.linalg.norm(x1, axis=1), 1e-300)], axis=1).ravel()
     free = np.asarray(movable, bool).ravel() & (reg > 0) & np.isfinite(reg)
     cols = np.nonzero(free)[0]
-    Af = A[:, cols]
-    M = sp.vstack([Af, sp.diags(np.sqrt(mu) * reg[cols])]).tocsr()
-    s_f = spl.lsqr(M, np.concatenate([b, np.zeros(len(cols))]), atol=1e-10, btol=1e-10,
-                   iter_lim=10 * len(cols) + 100)[0]
+    Af = A[:, cols].tocsc()
+    # normal equations (AᵀA + μR²) s = Aᵀb: sparse SPD (every corner couples two ends,
+    # the penalty makes it definite), one direct solve (lsqr needed ~20 s on bunny_ipc)
+    N = (Af.T @ Af + sp.diags(mu * reg[cols] ** 2)).tocsc()
+    s_f = spl.spsolve(N, Af.T @ b)
     rel = np.abs(s_f) * reg[cols]
     s_f = np.where(rel > max_change, s_f * max_change / np.maximum(rel, 1e-300), s_f)
     s = np.zeros(2 * E)
