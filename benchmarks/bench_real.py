@@ -88,6 +88,9 @@ def row(name: str, f: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the small inputs only")
+    ap.add_argument("--only", nargs="+", metavar="NAME",
+                    help="re-measure the rows whose input name contains one of these and "
+                    "replace them in the existing results table")
     args = ap.parse_args()
     head = ("| input | triangles | time s | exact area (base) | exact area (offset) | "
             "fallback elements | inserted vertices | crease edges | normals moved (max) | "
@@ -103,12 +106,18 @@ def main() -> None:
                 continue
             cases.append((f"{part} tessellated ({rel:g}, {ang:g} rad)",
                           (part, rel, ang)))
+        if args.only:
+            cases = [c for c in cases if any(k in c[0] for k in args.only)]
         for name, src in cases:
             if isinstance(src, tuple):
                 src = tessellation(tmp, *src)
             line = row(name, run(src, tmp))
             print(line, flush=True)
             lines.append(line)
+    if args.only and os.path.exists(OUT):  # merge into the table measured before
+        new = {ln.split(" | ")[0]: ln for ln in lines[2:]}
+        old = [ln for ln in open(OUT).read().splitlines() if ln.startswith("|")]
+        lines = [new.get(ln.split(" | ")[0], ln) for ln in old]
     stamp = time.strftime("%Y-%m-%d")
     text = (f"# Real meshes through `lnsurf-cad interpolate` (default options)\n\n"
             f"Measured {stamp} on {platform.machine()}, {os.cpu_count()} cores, Python "
