@@ -6,7 +6,8 @@ model size) and print one table row: triangles, time, exact share of the area (b
 offset), fallback elements, inserted vertices, creases, STEP size, and whether anything
 stayed folded.  Writes ``benchmarks/results/real_meshes.md``.
 
-    python3 benchmarks/bench_real.py            # ~5 min on 2 cores
+    python3 benchmarks/bench_real.py            # ~15 min on 2 cores
+    python3 benchmarks/bench_real.py --only fuze bunny_ipc   # re-measure rows in place
     python3 benchmarks/bench_real.py --quick    # the small ones
 """
 

@@ -200,3 +200,30 @@ def test_occt_step_writer_option(tmp_path, capsys):
     from lnsurf_cad.occ import read_step
 
     assert [n for n, _ in read_step(out)] == ["base", "offset 1"]
+
+
+@pytest.mark.parametrize("cmd, out_name, msg", [
+    (["interpolate"], "SAME", "that is the input file"),
+    (["interpolate"], "LINK.step", "that is the input file"),
+    (["interpolate"], "out.stl", "STEP output must end in .step or .stp or .stpz"),
+    (["interpolate", "--summary-json", "SAME"], "out.step", "--summary-json"),
+    (["preview"], "SAME", "that is the input file"),
+    (["preview"], "p.jpg", "PNG image output must end in .png"),
+    (["report"], "r.png", "HTML output must end in .html"),
+])
+def test_output_that_is_the_input_or_has_the_wrong_extension_is_refused(
+        cmd, out_name, msg, tmp_path, capsys):
+    """Issue 13, item 1: ``-o`` equal to the input (also through a link) replaced the input
+    file; a wrong extension got STEP text or PNG bytes.  Now one line, exit 2, and the
+    input untouched."""
+    src = tmp_path / "octant.obj"
+    src.write_bytes(open(os.path.join(SAMPLES, "ellipsoid_octant.obj"), "rb").read())
+    before = src.read_bytes()
+    (tmp_path / "LINK.step").symlink_to(src)
+    out = {"SAME": str(src)}.get(out_name, str(tmp_path / out_name))
+    args = [cmd[0], str(src), "-o", out] + [str(src) if a == "SAME" else a for a in cmd[1:]]
+    code, _, se = run(args, capsys)
+    lines = [ln for ln in se.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and msg in lines[0], se
+    assert src.read_bytes() == before
+    assert not (tmp_path / out_name).exists() or out_name == "LINK.step"

@@ -125,9 +125,10 @@ def run(args) -> int:
     check_step_size_options(args)
     if not (args.tol > 0 and np.isfinite(args.tol)):
         raise InputError(f"--tol must be a positive number, got {args.tol}")
+    from ..paths import STEP_SUFFIXES, check_output
+
     out = Path(args.output)
-    if out.suffix.lower() not in (".step", ".stp"):
-        raise InputError(f"{out}: the output must be a .step or .stp file")
+    check_output(out, [args.input], STEP_SUFFIXES, "STEP")
     times: dict[str, float] = {}
     t = time.perf_counter()
     shape = read_shape(args.input)

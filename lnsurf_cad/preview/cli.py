@@ -17,8 +17,8 @@ import sys
 import time
 
 from ..errors import InputError
+from ..paths import HTML_SUFFIXES, PNG_SUFFIXES, STEP_SUFFIXES, check_output
 
-STEP_SUFFIXES = (".step", ".stp")
 STEP_READBACK_FACES = 20000  # --report reads the written STEP back when it is this small
 
 
@@ -244,6 +244,7 @@ def _render_step(path: str, look: dict, scene=None):
 
 def _preview_command(args) -> int:
     _check_input(args.file)
+    check_output(args.output, [args.file], PNG_SUFFIXES, "PNG image")
     look = _look(args)
     t = time.perf_counter()
     if _is_step(args.file):
@@ -261,6 +262,7 @@ def _report_command(args) -> int:
     from .report import report_from_interpolation, report_from_step, write_html
 
     _check_input(args.file)
+    check_output(args.output, [args.file], HTML_SUFFIXES, "HTML")
     look = _look(args)
     t = time.perf_counter()
     if _is_step(args.file):
