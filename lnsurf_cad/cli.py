@@ -95,6 +95,22 @@ def add_step_size_options(parser) -> None:
                         "native writer only")
 
 
+def check_offsets(args) -> None:
+    """``--offset`` values: finite and non-zero (one-line error), each distance once
+    (repeats are dropped, keeping the order, so no two bodies share a name)."""
+    import math
+
+    seen: list[float] = []
+    for d in args.offset or []:
+        if not math.isfinite(d) or d == 0:
+            raise InputError(f"--offset {d:g}: an offset distance must be a finite, non-zero "
+                             "number (0 is the base surface itself)")
+        if d not in seen:
+            seen.append(d)
+    if args.offset is not None:
+        args.offset = seen
+
+
 def check_step_size_options(args) -> None:
     """One-line errors for --digits outside 6..17 or with the OCCT writer."""
     if not 6 <= args.digits <= 17:
@@ -167,6 +183,7 @@ def _interpolate(args) -> int:
         )
 
     check_step_size_options(args)
+    check_offsets(args)
     from .paths import JSON_SUFFIXES, STEP_SUFFIXES, check_output
 
     check_output(args.output, [args.input], STEP_SUFFIXES, "STEP")

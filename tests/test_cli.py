@@ -227,3 +227,27 @@ def test_output_that_is_the_input_or_has_the_wrong_extension_is_refused(
     assert code == 2 and len(lines) == 1 and msg in lines[0], se
     assert src.read_bytes() == before
     assert not (tmp_path / out_name).exists() or out_name == "LINK.step"
+
+
+@pytest.mark.parametrize("value", ["0", "nan", "inf", "-0"])
+def test_offset_zero_or_not_finite_is_one_line(value, tmp_path, capsys):
+    """Issue 13, item 6: --offset 0 wrote a second copy of the base, nan/inf failed late
+    with numpy warnings and a message about non-finite poles."""
+    src = os.path.join(SAMPLES, "ellipsoid_octant.obj")
+    out = tmp_path / "o.step"
+    code, _, se = run(["interpolate", src, "-o", str(out), f"--offset={value}"], capsys)
+    lines = [ln for ln in se.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "finite, non-zero" in lines[0], se
+    assert not out.exists()
+
+
+def test_the_same_offset_twice_gives_one_body(tmp_path, capsys):
+    pytest.importorskip("OCP")
+    from lnsurf_cad.occ import read_step
+
+    src = os.path.join(SAMPLES, "ellipsoid_octant.obj")
+    out = tmp_path / "o.step"
+    code, _, se = run(["interpolate", src, "-o", str(out), "--offset", "1", "--offset", "-0.5",
+                       "--offset", "1.0", "-q"], capsys)
+    assert code == 0, se
+    assert [n for n, _ in read_step(out)] == ["base", "offset 1", "offset -0.5"]

@@ -114,7 +114,7 @@ def run(args) -> int:
     """Handler of ``lnsurf-cad convert``; returns the exit status."""
     from pathlib import Path
 
-    from ..cli import check_step_size_options
+    from ..cli import check_offsets, check_step_size_options
     from ..occ.sampling import (
         OccShape,
         face_window,
@@ -123,6 +123,7 @@ def run(args) -> int:
     )
 
     check_step_size_options(args)
+    check_offsets(args)
     if not (args.tol > 0 and np.isfinite(args.tol)):
         raise InputError(f"--tol must be a positive number, got {args.tol}")
     from ..paths import STEP_SUFFIXES, check_output

@@ -192,8 +192,9 @@ def _title(context, path: str) -> str:
 def _interpolate_in_memory(args) -> dict:
     """The CLI's interpolation without writing STEP (for ``preview``/``report`` of a mesh)."""
     from .. import interpolate, read_mesh
-    from ..cli import exactness, offset_bodies
+    from ..cli import check_offsets, exactness, offset_bodies
 
+    check_offsets(args)
     times = {}
     t = time.perf_counter()
     mesh = read_mesh(args.file)
