@@ -184,20 +184,16 @@ def _interpolate(args) -> int:
 
     check_step_size_options(args)
     check_offsets(args)
-    from .paths import JSON_SUFFIXES, STEP_SUFFIXES, check_output
+    from .paths import HTML_SUFFIXES, JSON_SUFFIXES, PNG_SUFFIXES, STEP_SUFFIXES, check_output
 
     check_output(args.output, [args.input], STEP_SUFFIXES, "STEP")
-    if args.summary_json:
-        check_output(args.summary_json, [args.input, args.output], JSON_SUFFIXES, "JSON",
-                     "--summary-json")
-    for opt, path in (("--preview", getattr(args, "preview", None)),
-                      ("--report", getattr(args, "report", None))):
+    others = [args.input, args.output]
+    for opt, path, suffixes, what in (
+            ("--summary-json", args.summary_json, JSON_SUFFIXES, "JSON"),
+            ("--preview", getattr(args, "preview", None), PNG_SUFFIXES, "PNG image"),
+            ("--report", getattr(args, "report", None), HTML_SUFFIXES, "HTML")):
         if path:
-            from .paths import HTML_SUFFIXES, PNG_SUFFIXES
-
-            check_output(path, [args.input, args.output], PNG_SUFFIXES if opt == "--preview"
-                         else HTML_SUFFIXES, "PNG image" if opt == "--preview" else "HTML",
-                         opt)
+            check_output(path, others, suffixes, what, opt)
     times = {}
     prog = _Progress(not args.quiet)
     try:

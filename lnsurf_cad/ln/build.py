@@ -104,7 +104,6 @@ class _State:
                     self.faces[t] == self.edges[:, end, None], axis=1)
         self.kind = np.where(self.crease, ek.CREASE, ek.LN)
         self.ln_cubics, self.ln_usable, self.parallel = self.ln_edge_curves()
-        self.symmetry = (0.0, 0.0)
         self.cubics = self.ln_cubics.copy()
 
     def corner_m(self, tris) -> np.ndarray:

@@ -409,8 +409,7 @@ def _orient(st: _Cleaning, estimated: bool) -> None:
 def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: float) -> None:
     """Wedges (corners of one vertex on one smooth side) and their normals."""
     faces = st.faces
-    p = st.vertices[faces]
-    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    fn = _face_normals(st)
     if estimated:
         cos_max = np.cos(np.radians(crease_angle))
 
@@ -543,18 +542,37 @@ def crease_edge_mask(faces: np.ndarray, wedge: np.ndarray) -> np.ndarray:
     return out
 
 
-def _wedge_normals(st: _Cleaning, fn: np.ndarray) -> np.ndarray:
-    """Estimated corner normals: angle-weighted per wedge; vertices with one wedge get
-    the quadric-refined estimate of :func:`estimate_normals`."""
-    faces = st.faces
-    p = st.vertices[faces]
+def _face_normals(st: _Cleaning) -> np.ndarray:
+    """(F, 3) unit normals of the faces (orientation of the corner order)."""
+    p = st.vertices[st.faces]
+    return _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+
+
+def _angle_weighted_sum(st: _Cleaning, fn: np.ndarray) -> np.ndarray:
+    """(W, 3) Σ over each wedge's corners of corner angle × face normal (not normalised)."""
+    p = st.vertices[st.faces]
     acc = np.zeros((st.n_wedges, 3))
     for k in range(3):
         a = p[:, (k + 1) % 3] - p[:, k]
         b = p[:, (k + 2) % 3] - p[:, k]
         ang = np.arctan2(_norm(_cross(a, b)), np.einsum("ij,ij->i", a, b))
         np.add.at(acc, st.wedge[:, k], fn * ang[:, None])
-    wn = _unit(acc)
+    return acc
+
+
+def _per_wedge(st: _Cleaning) -> np.ndarray:
+    """(W, 3) the corner normal of each wedge (its corners share one)."""
+    flat_w = st.wedge.ravel()
+    first = np.full(st.n_wedges, -1)
+    first[flat_w[::-1]] = np.arange(len(flat_w))[::-1]
+    return st.corner_normals.reshape(-1, 3)[first]
+
+
+def _wedge_normals(st: _Cleaning, fn: np.ndarray) -> np.ndarray:
+    """Estimated corner normals: angle-weighted per wedge; vertices with one wedge get
+    the quadric-refined estimate of :func:`estimate_normals`."""
+    faces = st.faces
+    wn = _unit(_angle_weighted_sum(st, fn))
     V = len(st.vertices)
     w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
     w_vertex[st.wedge.ravel()] = faces.ravel()
@@ -631,25 +649,15 @@ def _reversed_given_normals(st: _Cleaning) -> None:
     blends: ``ec_turbine-A.stp`` has normals turned by 180° within one face).
     """
     faces = st.faces
-    p = st.vertices[faces]
-    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    fn = _face_normals(st)
     dots = np.einsum("fkd,fd->fk", st.corner_normals, fn)
     worst = np.full(st.n_wedges, np.inf)
     np.minimum.at(worst, st.wedge.ravel(), dots.ravel())
     bad = worst < 0
     if not bad.any():
         return
-    acc = np.zeros((st.n_wedges, 3))
-    for k in range(3):
-        a = p[:, (k + 1) % 3] - p[:, k]
-        b = p[:, (k + 2) % 3] - p[:, k]
-        ang = np.arctan2(_norm(_cross(a, b)), np.einsum("ij,ij->i", a, b))
-        np.add.at(acc, st.wedge[:, k], fn * ang[:, None])
-    wn = np.zeros((st.n_wedges, 3))
-    first = np.full(st.n_wedges, -1)
-    first[st.wedge.ravel()[::-1]] = np.arange(st.wedge.size)[::-1]
-    wn[:] = st.corner_normals.reshape(-1, 3)[first]
-    wn[bad] = _unit(acc[bad])
+    wn = _per_wedge(st)
+    wn[bad] = _unit(_angle_weighted_sum(st, fn)[bad])
     wn, _ = _facing_normals(st, fn, wn)
     at = bad[st.wedge]
     st.corner_normals = np.where(at[..., None], wn[st.wedge], st.corner_normals)
@@ -668,9 +676,7 @@ def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
     faces = st.faces
     W = st.n_wedges
     flat_w = st.wedge.ravel()
-    first = np.full(W, -1)
-    first[flat_w[::-1]] = np.arange(len(flat_w))[::-1]
-    n0 = st.corner_normals.reshape(-1, 3)[first]
+    n0 = _per_wedge(st)
     # the smooth edges, one row per face side: (vertex, wedge) at both ends
     k = np.arange(3)
     va, vb = faces.ravel(), faces[:, (k + 1) % 3].ravel()
@@ -687,8 +693,7 @@ def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
     n, moved = fit_normals(st.vertices, faces, st.wedge, n0, ew, tol)
     # ... but never further from one of the wedge's faces than FACING_ANGLE where the
     # estimate was not (a face seen edge-on from its corner's tangent plane folds)
-    p = st.vertices[faces]
-    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    fn = _face_normals(st)
     worst0, worst1 = np.full(W, np.inf), np.full(W, np.inf)
     fr = np.repeat(np.arange(len(faces)), 3)
     np.minimum.at(worst0, flat_w, np.einsum("cd,cd->c", n0[flat_w], fn[fr]))
@@ -709,8 +714,7 @@ def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
 def _check_normals(st: _Cleaning) -> None:
     """Every wedge normal within 90° of at least one of its faces."""
     faces = st.faces
-    p = st.vertices[faces]
-    fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    fn = _face_normals(st)
     dots = np.einsum("fkd,fd->fk", st.corner_normals, fn)
     ok = np.bincount(st.wedge.ravel(), weights=(dots >= 0).ravel(), minlength=st.n_wedges)
     bad = ok == 0
