@@ -771,3 +771,43 @@ def test_given_normal_against_a_face_is_replaced_and_reported(tmp_path):
     at = mesh.faces == v
     assert np.all(cn[at] @ src.normals[v] > 0.99)  # back to the surface's side
     assert np.all(cn[~at] == n[mesh.faces[~at]])
+
+
+def test_only_the_normals_facing_away_are_replaced(tmp_path):
+    """The replacement of normals facing away from a face must leave every other given
+    normal exact, also one that is steep (75° from a face) but within 90° of all."""
+    from lnsurf_cad.mesh import read_mesh
+
+    src = read_mesh(os.path.join(SAMPLES, "ellipsoid_octant.obj"), validate=False)
+    n = src.normals / np.linalg.norm(src.normals, axis=1)[:, None]
+    F, V = src.faces, src.vertices
+    v = int(F[len(F) // 2, 0])
+    n[v] = -n[v]
+    # an interior vertex far from v, its normal tilted to 75° from one of its faces
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    fn /= np.linalg.norm(fn, axis=1)[:, None]
+    ring = [u for u in range(len(V)) if u != v and not np.isin(F[np.any(F == u, axis=1)],
+                                                              v).any()]
+    steep = None
+    for u in ring:
+        faces_u = np.nonzero(np.any(F == u, axis=1))[0]
+        if len(faces_u) < 5:
+            continue
+        f0 = faces_u[0]
+        t = np.cross(fn[f0], np.cross(n[u], fn[f0]))
+        t /= np.linalg.norm(t)
+        cand = np.cos(np.radians(75)) * fn[f0] + np.sin(np.radians(75)) * t
+        if (fn[faces_u] @ cand).min() > 0.02:  # within 90° of all its faces
+            steep, n[u] = u, cand
+            break
+    assert steep is not None
+    path = tmp_path / "steep.obj"
+    lines = ["v " + " ".join(repr(float(x)) for x in p) for p in V]
+    lines += ["vn " + " ".join(repr(float(x)) for x in q) for q in n]
+    lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in F]
+    path.write_text("\n".join(lines) + "\n")
+    mesh = read_mesh(path)
+    assert any(x.startswith("1 given normal more than 90°") for x in mesh.notes)
+    cn = mesh.face_corner_normals()
+    assert np.all(cn[mesh.faces == steep] == n[steep])
+    assert np.all(cn[mesh.faces != v] == n[mesh.faces[mesh.faces != v]])
