@@ -163,20 +163,17 @@ def rounding_error(values: np.ndarray, digits: int) -> float:
 
 
 def description_rounding_error(descriptions, digits: int) -> float:
-    """Largest change of a control point coordinate of the bodies when written with
-    ``digits`` significant digits (polynomial faces move by at most this much; rational
-    faces also by their weights' rounding, which is measured with the same digits)."""
+    """Largest change of a vertex, edge pole or face pole coordinate of the bodies when
+    written with ``digits`` significant digits, over every such number (polynomial faces
+    move by at most this much; rational faces also by their weights' rounding)."""
     if digits >= 17:
         return 0.0
     worst = 0.0
     for d in descriptions:
-        arrays = [d.vertices, d.edge_poles] + [b.poles for b in d.blocks]
-        for a in arrays:
-            if a.size:
-                sample = a.reshape(-1)
-                if len(sample) > 200_000:  # every number is rounded alike: a large sample
-                    sample = sample[:: len(sample) // 200_000 + 1]
-                worst = max(worst, rounding_error(sample, digits))
+        for a in [d.vertices, d.edge_poles] + [b.poles for b in d.blocks]:
+            flat = np.asarray(a, dtype=np.float64).reshape(-1)
+            for lo in range(0, len(flat), 1 << 20):  # bounded working memory
+                worst = max(worst, rounding_error(flat[lo:lo + (1 << 20)], digits))
     return worst
 
 
