@@ -251,3 +251,18 @@ def test_the_same_offset_twice_gives_one_body(tmp_path, capsys):
                        "--offset", "1.0", "-q"], capsys)
     assert code == 0, se
     assert [n for n, _ in read_step(out)] == ["base", "offset 1", "offset -0.5"]
+
+
+@pytest.mark.parametrize("command", ["interpolate", "convert", "preview", "report"])
+def test_help_texts_state_each_default_once(command, capsys):
+    """Issue 13, item 12: ``preview``/``report --help`` printed "(default gauss) (default:
+    gauss)", "(default: None)" on a required option and "(default: [])"."""
+    with pytest.raises(SystemExit) as ex:
+        main([command, "--help"])
+    assert ex.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    for junk in ("(default: None)", "(default: [])", "(default: False)", "(default: True)"):
+        assert junk not in text
+    for m in re.finditer(r"\(default[^)]*\)", text):  # no option states its default twice
+        rest = text[m.end():m.end() + 40]
+        assert "(default" not in rest.split("--")[0], text[m.start():m.end() + 40]

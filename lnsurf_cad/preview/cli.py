@@ -77,7 +77,7 @@ def _look_options(p, prefix: str = "") -> None:
     p.add_argument(f"--{prefix}stripes", type=_stripes, default=24, metavar="K",
                    help="zebra stripes per 180 degrees of reflected angle (default 24)")
     p.add_argument(f"--{prefix}zebra", choices=["reflection", "isophote"], default="reflection",
-                   help="zebra mapping: reflection lines (default) or isophotes")
+                   help="zebra mapping: reflection lines (the default) or isophotes")
     p.add_argument(f"--{prefix}size", type=_size, default=(1500, 760), metavar="WxH",
                    help="image size in pixels (default 1500x760)")
 
@@ -97,7 +97,7 @@ def add_interpolate_options(ip) -> None:
 
 def register(sub) -> None:
     """The ``preview`` and ``report`` commands."""
-    common = dict(formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common = {}  # defaults are written in the help texts (no "(default: None)" lines)
     pp = sub.add_parser(
         "preview", help="zebra/curvature preview image of a STEP file or a mesh",
         description="Render a surface headless: zebra stripes (reflection lines) with patch "
@@ -130,8 +130,8 @@ def register(sub) -> None:
 
 def _mesh_options(p) -> None:
     p.add_argument("--method", default="ln", choices=["ln", "linnor"],
-                   help="mesh input: construction (ln: quartic LN macro elements with exact "
-                   "offsets; linnor: Peters' cubic/bicubic patches)")
+                   help="mesh input: construction (ln, the default: quartic LN macro elements "
+                   "with exact offsets; linnor: Peters' cubic/bicubic patches)")
     p.add_argument("--offset", type=float, action="append", default=[], metavar="D",
                    help="mesh input: also show the exact offset at distance D (repeatable)")
     p.add_argument("--allow-folds", action="store_true",
