@@ -12,7 +12,7 @@ import sys
 import time
 
 from . import __version__
-from .errors import InputError, LNSurfError
+from .errors import MESSAGE_LIMIT, InputError, LNSurfError
 
 EXIT_INPUT = 2
 EXIT_INTERNAL = 3
@@ -76,7 +76,8 @@ def _parser() -> argparse.ArgumentParser:
                     "(default); occt: OCCT's STEPCAFControl writer (12 digits, with pcurves)")
     add_step_size_options(ip)
     ip.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no summary")
-    ip.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    ip.add_argument("--debug", action="store_true",
+                   help="show tracebacks of internal errors and the whole text of refusals")
     for hook in _extensions():
         if hasattr(hook, "add_interpolate_options"):
             hook.add_interpolate_options(ip)
@@ -357,7 +358,8 @@ def main(argv=None) -> int:
         if hasattr(args, "handler"):  # commands registered by extensions
             return int(args.handler(args) or 0)
     except LNSurfError as e:
-        print(f"lnsurf-cad: error: {_one_line(str(e))}", file=sys.stderr)
+        print(f"lnsurf-cad: error: {_refusal(e, getattr(args, 'debug', False))}",
+              file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
         print("lnsurf-cad: interrupted", file=sys.stderr)
@@ -373,6 +375,20 @@ def main(argv=None) -> int:
 
 def _one_line(s: str) -> str:
     return " ".join(s.split())
+
+
+def _refusal(e: LNSurfError, debug: bool) -> str:
+    """The error's one line, cut at MESSAGE_LIMIT characters (its full text and details
+    follow on further lines with --debug)."""
+    line = _one_line(str(e))
+    details = getattr(e, "details", "")
+    if debug:
+        return line + (f"\n{details}" if details else "")
+    if len(line) > MESSAGE_LIMIT:
+        line = line[:MESSAGE_LIMIT - 30].rsplit(" ", 1)[0] + " … (rerun with --debug)"
+    elif details:
+        line += " (details: --debug)"
+    return line
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -266,3 +266,28 @@ def test_help_texts_state_each_default_once(command, capsys):
     for m in re.finditer(r"\(default[^)]*\)", text):  # no option states its default twice
         rest = text[m.end():m.end() + 40]
         assert "(default" not in rest.split("--")[0], text[m.start():m.end() + 40]
+
+
+def test_fold_refusal_says_first_that_normals_were_estimated(tmp_path, capsys):
+    """Issue 13, items 4 and 11: an OBJ with only v/f lines whose elements fold is refused
+    in one line under 300 characters that says first that the file has no normals, and
+    groups the elements by status instead of listing them all."""
+    from lnsurf_cad.mesh import read_mesh
+
+    src = os.path.join(SAMPLES, "real", "fuze.obj")
+    m = read_mesh(src)
+    bare = tmp_path / "fuze_bare.obj"
+    bare.write_text("".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in m.vertices)
+                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces))
+    out = tmp_path / "o.step"
+    # LN elements only, no creases: most elements fold with estimated normals
+    code, _, err = run(["interpolate", str(bare), "-o", str(out), "--no-fallback",
+                        "--crease-angle", "180"], capsys)
+    line = err.strip().splitlines()[-1]
+    assert code == 2 and not out.exists()
+    assert line.startswith("lnsurf-cad: error: the file has no normals (estimated")
+    assert "elements are not regular" in line and "folded: element" in line
+    assert len(line) <= 300 and line.count("vertices") == 1
+    # with the file's own normals the message does not claim they were estimated
+    code, _, err = run(["interpolate", src, "-o", str(out), "--no-fallback"], capsys)
+    assert code == 2 and "no normals" not in err

@@ -322,6 +322,14 @@ def test_cli_wing_exits_2_with_one_line(cli, tmp_path, capsys):
     assert rc == 2
     assert err.count("\n") == 1 and "parabolic everywhere" in err
     assert not (tmp_path / "w.step").exists()
+    # issue 13 item 11: the four faces share one reason, said once, in under 300 characters
+    assert len(err) <= 300 and err.count("parabolic everywhere") == 1
+    assert "faces 0, 1, 2, 3: parabolic everywhere" in err
+    # the figures of every face are still there, with --debug
+    rc = cli(["convert", _data("wing.brep"), "-o", str(tmp_path / "w.step"), "--tol", "0.01",
+              "--debug"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("K·L² from") == 4 and "face 3: parabolic" in err
 
 
 def test_cli_bad_input(cli, tmp_path, capsys):

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from ..errors import ConstructionError, InputError
+from ..errors import ConstructionError, InputError, group_reasons
 
 
 def register(subparsers) -> None:
@@ -68,7 +68,8 @@ def register(subparsers) -> None:
 
     add_step_size_options(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no summary")
-    p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    p.add_argument("--debug", action="store_true",
+                  help="show tracebacks of internal errors and the whole text of refusals")
     p.set_defaults(handler=run)
 
 
@@ -159,6 +160,10 @@ def run(args) -> int:
         prog.close()
 
 
+def _face_reasons(faces) -> str:
+    return "\n".join(f"  face {r.index}: {r.reason}" for r in faces)
+
+
 def _run(args, src, label, out, times, prog) -> int:
     from ..occ import build_shell, write_step
     from ..occ.sampling import make_compound, offset_face_error, offset_kept_face
@@ -174,13 +179,15 @@ def _run(args, src, label, out, times, prog) -> int:
     )
     times["convert"] = time.perf_counter() - t
     if not res.converted:
-        why = "; ".join(f"face {r.index}: {r.reason}" for r in res.faces[:4])
-        more = f"; and {len(res.faces) - 4} more" if len(res.faces) > 4 else ""
-        raise ConstructionError(f"{label}: no face can be converted to LN form — {why}{more}")
-    if args.strict and res.kept:
-        why = "; ".join(f"face {r.index}: {r.reason}" for r in res.kept[:4])
         raise ConstructionError(
-            f"{label}: {len(res.kept)} face(s) not converted (--strict) — {why}")
+            f"{label}: no face can be converted to LN form — "
+            f"{group_reasons((r.index, r.reason) for r in res.faces)}",
+            details=_face_reasons(res.faces))
+    if args.strict and res.kept:
+        raise ConstructionError(
+            f"{label}: {len(res.kept)} face(s) not converted (--strict) — "
+            f"{group_reasons((r.index, r.reason) for r in res.kept)}",
+            details=_face_reasons(res.kept))
 
     kept = [(r, f) for r, f in zip(res.faces, src.faces, strict=True) if not r.converted]
     writer = args.step_writer

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConstructionError
+from ..errors import ConstructionError, name_places
 from . import edges as ek
 from .bisect import bisect_elements, split_ears
 from .corner_symmetry import symmetric_cubics
@@ -231,7 +231,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
                   demoted=fb.get("demoted", 0)),
     )
     if len(bad) and not allow_folds:
-        raise ConstructionError(_bad_message(surface, bad), elements=bad)
+        raise ConstructionError(_bad_message(surface, bad, mesh.normals_estimated), elements=bad,
+                                details=_bad_details(surface, bad))
     report("done", 1.0)
     return surface
 
@@ -567,14 +568,23 @@ def _all_parallel(cn):
     return (a < 1e-9) & (b < 1e-9)
 
 
-def _bad_message(surface: LNSurface, bad: np.ndarray) -> str:
-    parts = []
-    for t in bad[:6]:
-        what = STATUS_NAMES[int(surface.status[t])]
-        parts.append(f"{_where(surface, int(t))}: {what}")
-    more = f" and {len(bad) - 6} more" if len(bad) > 6 else ""
-    return (
-        f"{len(bad)} of {surface.n_elements} elements are not regular: "
-        + "; ".join(parts) + more
-        + " — refine the mesh there, or pass --allow-folds to write it flagged"
-    )
+def _bad_message(surface: LNSurface, bad: np.ndarray, estimated: bool = False) -> str:
+    """One line: how many elements are bad, grouped by status (the first one with its
+    vertices and face line), and what to do; says first when the normals were estimated
+    (the file had none), since then they, not the file, are the likely cause."""
+    groups = []
+    status = surface.status[bad]
+    for k in np.unique(status):
+        els = bad[status == k]
+        first = _where(surface, int(els[0]))
+        rest = f", {name_places(els[1:], 'element', 4)}" if len(els) > 1 else ""
+        groups.append(f"{len(els)} {STATUS_NAMES[int(k)]}: {first}{rest}")
+    pre = "the file has no normals (estimated from the faces); " if estimated else ""
+    return (f"{pre}{len(bad)} of {surface.n_elements} elements are not regular — "
+            + "; ".join(groups)
+            + " — refine the mesh there, or pass --allow-folds to write them flagged")
+
+
+def _bad_details(surface: LNSurface, bad: np.ndarray) -> str:
+    return "\n".join(f"  {_where(surface, int(t))}: {STATUS_NAMES[int(surface.status[t])]}"
+                     for t in bad)

@@ -110,7 +110,8 @@ def register(sub) -> None:
     _mesh_options(pp)
     _look_options(pp)
     pp.add_argument("-q", "--quiet", action="store_true", help="print nothing")
-    pp.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    pp.add_argument("--debug", action="store_true",
+                   help="show tracebacks of internal errors and the whole text of refusals")
     pp.set_defaults(handler=_preview_command)
 
     rp = sub.add_parser(
@@ -124,7 +125,8 @@ def register(sub) -> None:
     _mesh_options(rp)
     _look_options(rp)
     rp.add_argument("-q", "--quiet", action="store_true", help="print nothing")
-    rp.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    rp.add_argument("--debug", action="store_true",
+                   help="show tracebacks of internal errors and the whole text of refusals")
     rp.set_defaults(handler=_report_command)
 
 
