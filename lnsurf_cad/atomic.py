@@ -13,6 +13,26 @@ from collections.abc import Iterator
 
 from .errors import InputError
 
+#: outputs completed (renamed onto their target) since :func:`clear_completed`: the
+#: command line says after an interruption which files are whole
+_completed: list[str] = []
+
+
+def clear_completed() -> None:
+    """Forget the completed outputs (at the start of a command)."""
+    _completed.clear()
+
+
+def completed_outputs() -> list[str]:
+    """Paths written completely since :func:`clear_completed`, in order."""
+    return list(_completed)
+
+
+def mark_completed(path: str | os.PathLike) -> None:
+    """Record that ``path`` now holds a complete new output (writers that rename
+    themselves call this after their ``os.replace``)."""
+    _completed.append(os.fspath(path))
+
 
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
@@ -41,6 +61,7 @@ def atomic_output(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
         if not os.path.exists(tmp) or os.path.getsize(tmp) == 0:
             raise InputError(f"{path}: the writer produced no data")
         os.replace(tmp, path)
+        mark_completed(path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -12,6 +12,7 @@ import sys
 import time
 
 from . import __version__
+from .atomic import clear_completed, completed_outputs
 from .errors import MESSAGE_LIMIT, InputError, LNSurfError
 
 EXIT_INPUT = 2
@@ -352,6 +353,7 @@ def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times, figs=None):
 def main(argv=None) -> int:
     """Entry point of the ``lnsurf-cad`` console script."""
     args = _parser().parse_args(argv)
+    clear_completed()
     try:
         if args.command == "interpolate":
             return _interpolate(args)
@@ -362,7 +364,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return EXIT_INPUT
     except KeyboardInterrupt:
-        print("lnsurf-cad: interrupted", file=sys.stderr)
+        print(f"lnsurf-cad: {_interrupted()}", file=sys.stderr)
         return 130
     except Exception as e:  # noqa: BLE001 - the CLI never shows a traceback by default
         if getattr(args, "debug", False):
@@ -375,6 +377,16 @@ def main(argv=None) -> int:
 
 def _one_line(s: str) -> str:
     return " ".join(s.split())
+
+
+def _interrupted() -> str:
+    """What an interruption left: which outputs are complete (the summary is not)."""
+    done = completed_outputs()
+    if not done:
+        return ("interrupted before any output was complete: nothing was written, and an "
+                "existing file of that name is unchanged")
+    return (f"interrupted after writing {', '.join(done)} completely (valid and whole); the "
+            "summary was not finished and later outputs were not written")
 
 
 def _refusal(e: LNSurfError, debug: bool) -> str:

@@ -69,6 +69,8 @@ class FaceBlock:
         pcurve_uv: (F, L, 2, 2) uv of the edge's start and end vertex on that face.
         element: (F,) index of the mesh element (triangle/quad) each face comes from.
         part: (F,) which sub-patch of its element the face covers (LN: 0..2), or None.
+        names: (F,) str face names written to STEP ("" for none), or None: marks faces
+            a user must find, e.g. ``FOLDED element 12`` (see :func:`name_elements`).
     """
 
     layout: BSplineLayout
@@ -79,6 +81,7 @@ class FaceBlock:
     pcurve_uv: np.ndarray
     element: np.ndarray
     part: np.ndarray | None = None
+    names: np.ndarray | None = None
 
     @property
     def n_faces(self) -> int:
@@ -187,6 +190,31 @@ class ShellDescription:
         adj = inc @ inc.T
         n, label = connected_components(adj, directed=False)
         return label, int(n)
+
+
+def name_elements(desc: ShellDescription, names: dict[int, str]) -> ShellDescription:
+    """The description with the faces of the given mesh elements named (e.g. the folded
+    elements of a surface written with --allow-folds), so that they can be found in the
+    STEP file; other faces keep their names.  Planar faces are not named."""
+    from dataclasses import replace
+
+    if not names:
+        return desc
+    els = np.array(sorted(names), dtype=np.int64)
+    text = np.array([names[int(e)] for e in els], dtype=object)
+    blocks = []
+    for b in desc.blocks:
+        pos = np.searchsorted(els, b.element)
+        pos = np.minimum(pos, len(els) - 1)
+        hit = els[pos] == b.element
+        if not hit.any():
+            blocks.append(b)
+            continue
+        out = (np.array(b.names, dtype=object) if b.names is not None
+               else np.full(b.n_faces, "", dtype=object))
+        out[hit] = text[pos[hit]]
+        blocks.append(replace(b, names=out))
+    return replace(desc, blocks=tuple(blocks))
 
 
 def face_edge_uses(desc: ShellDescription) -> np.ndarray:

@@ -775,11 +775,25 @@ def _write_block(f: _Out, blk: FaceBlock, le: np.ndarray, fw: np.ndarray, cnt: n
         _const(b"#", hi - lo), _int_field(b["bound"] + np.arange(lo, hi)),
         _const(b"=FACE_OUTER_BOUND('',#", hi - lo), _int_field(b["loop"] + np.arange(lo, hi)),
         _const(b",.T.);\n", hi - lo)])
+    names = _name_field(blk.names) if blk.names is not None else None
     _emit(f, F, lambda lo, hi: [
         _const(b"#", hi - lo), _int_field(b["face"] + np.arange(lo, hi)),
-        _const(b"=ADVANCED_FACE('',(#", hi - lo), _int_field(b["bound"] + np.arange(lo, hi)),
-        _const(b"),#", hi - lo), _int_field(b["srf"] + np.arange(lo, hi)),
-        _const(b",.T.);\n", hi - lo)])
+        _const(b"=ADVANCED_FACE('", hi - lo)]
+        + ([names[lo:hi]] if names is not None else [])
+        + [_const(b"',(#", hi - lo), _int_field(b["bound"] + np.arange(lo, hi)),
+           _const(b"),#", hi - lo), _int_field(b["srf"] + np.arange(lo, hi)),
+           _const(b",.T.);\n", hi - lo)])
+
+
+def _name_field(names) -> np.ndarray:
+    """(F, W) uint8: the STEP-escaped face names, padded with _PAD."""
+    raw = [_step_str(str(n)).encode("ascii", "replace") for n in names]
+    width = max(1, max((len(r) for r in raw), default=1))
+    out = np.full((len(raw), width), _PAD, dtype=np.uint8)
+    for i, r in enumerate(raw):
+        if r:
+            out[i, :len(r)] = np.frombuffer(r, dtype=np.uint8)
+    return out
 
 
 def write_step_native(

@@ -70,7 +70,8 @@ def _status(figs) -> str:
     bad = figs["elements"]["not_regular"]
     if bad:
         return (f"NOT REGULAR: {bad} element(s) fold or are undecided (written because of "
-                "--allow-folds); the surface is not usable as it is there")
+                "--allow-folds); the surface is not usable as it is there — their faces "
+                "are named 'FOLDED element N' (or UNDECIDED, FAILED) in the STEP file")
     return "ok"
 
 

@@ -268,17 +268,50 @@ def test_help_texts_state_each_default_once(command, capsys):
         assert "(default" not in rest.split("--")[0], text[m.start():m.end() + 40]
 
 
+def _bare_fuze(tmp_path):
+    """samples/real/fuze.obj with only its v/f lines (no normals)."""
+    from lnsurf_cad.mesh import read_mesh
+
+    m = read_mesh(os.path.join(SAMPLES, "real", "fuze.obj"))
+    bare = tmp_path / "fuze_bare.obj"
+    bare.write_text("".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in m.vertices)
+                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces))
+    return bare
+
+
+def test_folded_elements_written_with_allow_folds_are_flagged_and_named(tmp_path, capsys):
+    """Issue 13, item 3: with --allow-folds the summary's first line says the surface is not
+    regular (never "ok"), and the STEP file names the faces of those elements."""
+    pytest.importorskip("OCP")
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    from lnsurf_cad.occ import read_step
+
+    out = tmp_path / "o.step"
+    code, so, _ = run(["interpolate", str(_bare_fuze(tmp_path)), "-o", str(out), "--no-fallback",
+                       "--crease-angle", "180", "--allow-folds"], capsys)
+    assert code == 0
+    status = [ln for ln in so.splitlines() if ln.strip().startswith("status")][0]
+    m = re.search(r"NOT REGULAR: (\d+) element", status)
+    assert m and "named 'FOLDED element N'" in status
+    n_bad = int(m.group(1))
+    text = out.read_text()
+    named = re.findall(r"ADVANCED_FACE\('((?:FOLDED|UNDECIDED|FAILED) element (\d+)[^']*)'", text)
+    assert len({int(e) for _, e in named}) == n_bad  # every bad element, by number
+    assert len(named) == 3 * n_bad  # its three sub-patch faces
+    assert "face line" in named[0][0]
+    assert all(BRepCheck_Analyzer(sh).IsValid() for _, sh in read_step(out))
+    # a regular surface has no named faces and says "ok"
+    code, so, _ = run(["interpolate", str(_bare_fuze(tmp_path)), "-o", str(out)], capsys)
+    assert code == 0 and "status      ok" in so and "ADVANCED_FACE('F" not in out.read_text()
+
+
 def test_fold_refusal_says_first_that_normals_were_estimated(tmp_path, capsys):
     """Issue 13, items 4 and 11: an OBJ with only v/f lines whose elements fold is refused
     in one line under 300 characters that says first that the file has no normals, and
     groups the elements by status instead of listing them all."""
-    from lnsurf_cad.mesh import read_mesh
-
     src = os.path.join(SAMPLES, "real", "fuze.obj")
-    m = read_mesh(src)
-    bare = tmp_path / "fuze_bare.obj"
-    bare.write_text("".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in m.vertices)
-                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces))
+    bare = _bare_fuze(tmp_path)
     out = tmp_path / "o.step"
     # LN elements only, no creases: most elements fold with estimated normals
     code, _, err = run(["interpolate", str(bare), "-o", str(out), "--no-fallback",
@@ -291,3 +324,32 @@ def test_fold_refusal_says_first_that_normals_were_estimated(tmp_path, capsys):
     # with the file's own normals the message does not claim they were estimated
     code, _, err = run(["interpolate", src, "-o", str(out), "--no-fallback"], capsys)
     assert code == 2 and "no normals" not in err
+
+
+def test_interrupt_says_which_outputs_are_complete(tmp_path, capsys, monkeypatch):
+    """Issue 13, item 15: a Ctrl-C after the new STEP file had replaced the old one printed
+    only "interrupted". Now the message says that file is complete; before the write, that
+    nothing was written and the old file is unchanged. (KeyboardInterrupt is raised where
+    the signal would land: in the measurements after the write, or in the writer.)"""
+    pytest.importorskip("OCP")
+    import lnsurf_cad.cli as cli_mod
+    import lnsurf_cad.step_writer as sw
+
+    src = os.path.join(SAMPLES, "ellipsoid_octant.obj")
+    out = tmp_path / "oct.step"
+    out.write_text("old file\n")
+
+    def stop(*a, **k):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as mp:
+        mp.setattr(sw, "write_step_native", stop)
+        code, so, se = run(["interpolate", src, "-o", str(out)], capsys)
+    assert code == 130 and "nothing was written" in se and out.read_text() == "old file\n"
+    with monkeypatch.context() as mp:
+        mp.setattr(cli_mod, "exactness", stop)
+        code, so, se = run(["interpolate", src, "-o", str(out)], capsys)
+    assert code == 130 and f"after writing {out} completely" in se
+    from lnsurf_cad.occ import read_step
+
+    assert [n for n, _ in read_step(out)] == ["base"]  # whole and readable

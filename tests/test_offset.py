@@ -136,3 +136,9 @@ def test_large_inner_offset_self_intersects_but_stays_exact():
     assert forward_error(inner, samples=8)[0] <= 1e-12
     assert len(inner.self_intersections()) > 0  # reported as a warning by the CLI
     assert len(fam.at(0.5).self_intersections()) == 0  # below the smallest radius (1.63)
+    # issue 13 item 2: beyond both principal radii the offset Jacobian (1 - dκ₁)(1 - dκ₂)
+    # is positive again, and a test of its sign alone found nothing at -17, -20, -100
+    radius = 7.5 ** 2 / 3.5  # the largest principal radius on the octant
+    for d in (-17.0, -20.0, -100.0, -1.01 * radius):
+        assert len(fam.at(d).self_intersections()) == s.n_elements, d
+    assert len(fam.at(3.0).self_intersections()) == 0  # outwards: never

@@ -407,7 +407,10 @@ def offset_shell_description(off, name: str) -> ShellDescription:
         edge_tolerance=tolerance if tolerance.any() else None,
         planar_faces=planar_faces,
     )
-    return compact(desc)
+    from ..faces import name_elements
+    from .surface import flagged_face_names
+
+    return compact(name_elements(desc, flagged_face_names(off.family.surface)))
 
 
 def _side_pcurves(forward: np.ndarray) -> np.ndarray:

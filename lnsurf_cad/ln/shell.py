@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..bernstein import elevate_curve, idx, tri_to_tensor_matrix
-from ..faces import BSplineLayout, FaceBlock, PlanarFace, ShellDescription, compact
+from ..faces import BSplineLayout, FaceBlock, PlanarFace, ShellDescription, compact, name_elements
 
 
 def ln_shell_description(surface, name: str = "base") -> ShellDescription:
@@ -93,6 +93,9 @@ def ln_shell_description(surface, name: str = "base") -> ShellDescription:
         boundary_edges=np.nonzero(uses == 1)[0],
         planar_faces=planar,
     )
+    from .surface import flagged_face_names
+
+    desc = name_elements(desc, flagged_face_names(surface))
     return compact(desc) if planar else desc
 
 

@@ -35,6 +35,23 @@ STATUS_NAMES = {
 }
 
 
+def flagged_face_names(surface) -> dict[int, str]:
+    """Face names marking the elements that are not certified regular (written with
+    --allow-folds): ``FOLDED element 12 (face line 521)``, so that a CAM user finds them in
+    the STEP file; {} when every element is regular."""
+    status = np.asarray(surface.status)
+    bad = np.nonzero(np.isin(status, BAD_STATUS))[0]
+    if len(bad) == 0:
+        return {}
+    lines = (getattr(surface, "info", None) or {}).get("face_lines")
+    out = {}
+    for t in bad.tolist():
+        ln = int(lines[t]) if lines is not None and t < len(lines) else 0
+        where = f" (face line {ln})" if ln > 0 else ""
+        out[t] = f"{STATUS_NAMES[int(status[t])].upper()} element {t}{where}"
+    return out
+
+
 @dataclass(frozen=True)
 class LNSurface:
     """An LN spline surface: quartic Clough–Tocher macro elements over a triangle mesh.

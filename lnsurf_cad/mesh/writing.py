@@ -7,6 +7,7 @@ import tempfile
 
 import numpy as np
 
+from ..atomic import mark_completed
 from .model import Mesh
 
 
@@ -23,6 +24,7 @@ def _atomic_write(path, payload: bytes) -> None:
             mode = 0o644
         os.chmod(tmp, mode)
         os.replace(tmp, path)
+        mark_completed(path)
     except BaseException:
         try:
             os.unlink(tmp)

@@ -33,6 +33,7 @@ from OCP.XCAFDoc import XCAFDoc_DocumentTool, XCAFDoc_ShapeTool
 from OCP.XSControl import XSControl_WorkSession
 
 from lnsurf_cad import __version__
+from lnsurf_cad.atomic import mark_completed
 from lnsurf_cad.errors import InputError, LNSurfError
 from lnsurf_cad.faces import ShellDescription
 from lnsurf_cad.step_fragment import StepFaces
@@ -211,6 +212,7 @@ def write_step(
         if _compressed(path):
             _gzip_in_place(tmp)
         os.replace(tmp, path)
+        mark_completed(path)
     except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()

@@ -346,11 +346,12 @@ class LNSurface(_StateMixin):
         # folded / undecided / failed; fallback elements and planar regions are regular
         irregular = (int(np.count_nonzero(np.isin(status, BAD_STATUS))) if status is not None
                      else 0)
-        if irregular:
-            notes.insert(0, f"{irregular} elements not regular (AllowFolds)")
         if obj.NormalsSource == NORMALS_ESTIMATED:
             notes.insert(0, "normals estimated")
-        obj.Status = "; ".join(["ok"] + notes)
+        # never "ok" with folded elements: they are named "FOLDED element N" in the STEP
+        head = (f"NOT REGULAR: {irregular} elements fold or are undecided (AllowFolds; "
+                "their faces are named in the exported STEP)" if irregular else "ok")
+        obj.Status = "; ".join([head] + notes)
 
 
 # --------------------------------------------------------------------------- offset
