@@ -123,6 +123,13 @@ def test_headless_runs_clean(headless):
     assert report["freecad_version"].startswith("0.")
 
 
+def test_allow_folds_status_is_never_ok(headless):
+    """Issue 13, item 3: with AllowFolds a surface with a folded element said "ok; ..."."""
+    report, _ = headless
+    case = report["folded_case"]
+    assert case["Status"].startswith("NOT REGULAR: 1 elements fold") and not case["shape_null"]
+
+
 def test_workbench_found_through_mod_folder(headless):
     report, _ = headless
     # loaded by FreeCAD from Mod/LNSurf (a symlink), lnsurf_cad from this checkout
