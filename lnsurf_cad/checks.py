@@ -162,6 +162,18 @@ def _bezier_surface_eval(poles, weights, uv):
     return hw / np.einsum("fma,fmb,fab->fm", Bu, Bv, weights)[..., None]
 
 
+def pcurve_points(blk, t: np.ndarray) -> np.ndarray:
+    """(F, L, M, 2) points of every loop slot's pcurve at edge parameters t (M,): the
+    straight segments of ``pcurve_uv`` or the rational quadratics of ``pcurve_conic``."""
+    if blk.pcurve_conic is not None:
+        h = np.asarray(blk.pcurve_conic, float)  # (F, L, 3, 3)
+        B = np.stack([(1 - t) ** 2, 2 * t * (1 - t), t ** 2], axis=1)  # (M, 3)
+        q = np.einsum("mk,flkc->flmc", B, h)
+        return q[..., :2] / q[..., 2:]
+    a, b = blk.pcurve_uv[:, :, 0], blk.pcurve_uv[:, :, 1]  # (F, L, 2)
+    return a[:, :, None, :] + (b - a)[:, :, None, :] * t[None, None, :, None]
+
+
 def shell_edge_gap(desc, samples: int = 7) -> float:
     """Max distance between each face's boundary (surface at its pcurve) and the shared
     3D edge curve, over all faces and loop edges, relative to the model size.
@@ -175,8 +187,7 @@ def shell_edge_gap(desc, samples: int = 7) -> float:
         F, L = blk.loop_edges.shape
         if F == 0:
             continue
-        a, b = blk.pcurve_uv[:, :, 0], blk.pcurve_uv[:, :, 1]  # (F, L, 2)
-        uv = a[:, :, None, :] + (b - a)[:, :, None, :] * t[None, None, :, None]
+        uv = pcurve_points(blk, t)  # (F, L, M, 2)
         xs = _bezier_surface_eval(blk.poles, blk.weights, uv.reshape(F, L * samples, 2))
         xs = xs.reshape(F, L, samples, 3)
         e = blk.loop_edges.ravel()

@@ -19,7 +19,8 @@ Conventions:
   says whether the loop traverses the edge in its own direction.
 * ``pcurve_uv[f, m]`` = (uv at edge parameter 0, uv at edge parameter 1): the pcurve is
   the straight segment between them, parametrised linearly on [0, 1], so that
-  surface(pcurve(t)) == curve(t) exactly (same parameter).
+  surface(pcurve(t)) == curve(t) exactly (same parameter) -- or, where a block has
+  ``pcurve_conic``, the rational quadratic given there (circles in the face's domain).
 * ``edge_degenerate[e]`` marks an edge whose 3D image is a single point (a collapsed side
   of a face's parameter square, like the apex of a cone): it has no 3D curve (its
   ``edge_poles`` all equal the vertex), both ends at the same vertex, and only a pcurve.
@@ -71,6 +72,11 @@ class FaceBlock:
         part: (F,) which sub-patch of its element the face covers (LN: 0..2), or None.
         names: (F,) str face names written to STEP ("" for none), or None: marks faces
             a user must find, e.g. ``FOLDED element 12`` (see :func:`name_elements`).
+        pcurve_conic: (F, L, 3, 3) or None: rational quadratic pcurves instead of the
+            straight segments, as homogeneous Bézier control points (u·w, v·w, w), in the
+            edge's own direction on [0, 1] (surface(pcurve(t)) == curve(t)); pcurve_uv
+            then holds their end points.  Used by trimmed faces whose edges are circles
+            in the face's domain (the single-face offsets of :mod:`lnsurf_cad.ln.offset_chart`).
     """
 
     layout: BSplineLayout
@@ -82,6 +88,7 @@ class FaceBlock:
     element: np.ndarray
     part: np.ndarray | None = None
     names: np.ndarray | None = None
+    pcurve_conic: np.ndarray | None = None
 
     @property
     def n_faces(self) -> int:

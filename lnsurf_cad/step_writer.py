@@ -416,8 +416,8 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         order = np.argsort(~keep, axis=1, kind="stable")
         le = np.take_along_axis(le, order, axis=1)
         fw = np.take_along_axis(np.asarray(blk.loop_forward, bool), order, axis=1)
-        uv = np.take_along_axis(np.asarray(blk.pcurve_uv, np.float64),
-                                order[:, :, None, None], axis=1)
+        pc = blk.pcurve_uv if blk.pcurve_conic is None else blk.pcurve_conic  # (.., 2|3, 2|3)
+        uv = np.take_along_axis(np.asarray(pc, np.float64), order[:, :, None, None], axis=1)
         cnt = keep.sum(axis=1)
         if np.any(cnt == 0):
             raise InputError(f"body {desc.name!r}: a face has only degenerate edges")
@@ -445,8 +445,10 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         n_oe = int(cnt.sum())
         b = {"cp": ids.take(F * nu * nv), "srf": ids.take(F), "oe": ids.take(n_oe)}
         b.update(loop=ids.take(F), bound=ids.take(F), face=ids.take(F))
-        # per oriented edge: 2 uv points, the 2D line, its representation, the PCURVE
-        b.update(uvp=ids.take(2 * n_oe), line=ids.take(n_oe), rep=ids.take(n_oe),
+        # per oriented edge: 2 uv points (3 for a conic), the 2D curve, its
+        # representation, the PCURVE
+        n_pts = 3 if blk.pcurve_conic is not None else 2
+        b.update(uvp=ids.take(n_pts * n_oe), line=ids.take(n_oe), rep=ids.take(n_oe),
                  pc=ids.take(n_oe))
         blocks_ids.append(b)
     n_pl_oe = sum(len(lp[0]) for pl in planar for lp in pl)
@@ -662,25 +664,43 @@ def _write_planar(f: _Out, desc: ShellDescription, planar, kept_edges, ids: dict
 
 def _write_pcurves(f: _Out, le: np.ndarray, cnt: np.ndarray, uv: np.ndarray,
                    b: dict[str, int], ctx2d: int) -> None:
-    """PCURVEs of a block's oriented edges: the straight uv segments of ``pcurve_uv``
-    (parameter 0 → 1 like the edge's 3D curve)."""
+    """PCURVEs of a block's oriented edges: the straight uv segments of ``pcurve_uv``, or
+    the rational quadratics of ``pcurve_conic`` (uv (F, L, 3, 3) homogeneous), parameter
+    0 → 1 like the edge's 3D curve."""
     L = le.shape[1]
     slot = np.arange(L)[None, :] < cnt[:, None]
     face_of = np.nonzero(slot)[0]
-    seg = uv[slot]  # (n_oe, 2, 2)
+    seg = uv[slot]  # (n_oe, 2, 2) points, or (n_oe, 3, 3) homogeneous control points
     n_oe = len(seg)
-    _emit(f, 2 * n_oe, lambda lo, hi: [
+    conic = seg.shape[-1] == 3
+    k = 3 if conic else 2
+    pts = (seg[..., :2] / seg[..., 2:]) if conic else seg
+    _emit(f, k * n_oe, lambda lo, hi: [
         _const(b"#", hi - lo), _int_field(b["uvp"] + np.arange(lo, hi)),
         _const(b"=CARTESIAN_POINT('',", hi - lo),
-        _seq(_real_field(seg.reshape(-1, 2)[lo:hi]), [b"(", b""], [b",", b")"]),
+        _seq(_real_field(pts.reshape(-1, 2)[lo:hi]), [b"(", b""], [b",", b")"]),
         _const(b");\n", hi - lo)])
-    _emit(f, n_oe, lambda lo, hi: [
-        _const(b"#", hi - lo), _int_field(b["line"] + np.arange(lo, hi)),
-        _const(b"=B_SPLINE_CURVE_WITH_KNOTS('',1,(#", hi - lo),
-        _int_field(b["uvp"] + 2 * np.arange(lo, hi)), _const(b",#", hi - lo),
-        _int_field(b["uvp"] + 2 * np.arange(lo, hi) + 1),
-        _const(b"),.UNSPECIFIED.,.F.,.F.,(2,2),(0.,1.),.PIECEWISE_BEZIER_KNOTS.);\n",
-               hi - lo)])
+    if conic:
+        wts = seg[..., 2]
+        _emit(f, n_oe, lambda lo, hi: [
+            _const(b"#", hi - lo), _int_field(b["line"] + np.arange(lo, hi)),
+            _const(b"=( BOUNDED_CURVE() B_SPLINE_CURVE(2,(#", hi - lo),
+            _int_field(b["uvp"] + 3 * np.arange(lo, hi)), _const(b",#", hi - lo),
+            _int_field(b["uvp"] + 3 * np.arange(lo, hi) + 1), _const(b",#", hi - lo),
+            _int_field(b["uvp"] + 3 * np.arange(lo, hi) + 2),
+            _const(b"),.UNSPECIFIED.,.F.,.F.) B_SPLINE_CURVE_WITH_KNOTS((3,3),(0.,1.),"
+                   b".PIECEWISE_BEZIER_KNOTS.) CURVE() GEOMETRIC_REPRESENTATION_ITEM() "
+                   b"RATIONAL_B_SPLINE_CURVE((", hi - lo),
+            _seq(_real_field(wts[lo:hi]), [b"", b",", b","], [b"", b"", b""]),
+            _const(b")) REPRESENTATION_ITEM('') );\n", hi - lo)])
+    else:
+        _emit(f, n_oe, lambda lo, hi: [
+            _const(b"#", hi - lo), _int_field(b["line"] + np.arange(lo, hi)),
+            _const(b"=B_SPLINE_CURVE_WITH_KNOTS('',1,(#", hi - lo),
+            _int_field(b["uvp"] + 2 * np.arange(lo, hi)), _const(b",#", hi - lo),
+            _int_field(b["uvp"] + 2 * np.arange(lo, hi) + 1),
+            _const(b"),.UNSPECIFIED.,.F.,.F.,(2,2),(0.,1.),.PIECEWISE_BEZIER_KNOTS.);\n",
+                   hi - lo)])
     _emit(f, n_oe, lambda lo, hi: [
         _const(b"#", hi - lo), _int_field(b["rep"] + np.arange(lo, hi)),
         _const(b"=DEFINITIONAL_REPRESENTATION('',(#", hi - lo),

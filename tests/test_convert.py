@@ -410,7 +410,7 @@ def test_cli_kept_faces_are_written_with_the_ln_bodies(cli, tmp_path, capsys, wr
     assert all(is_valid(s) for s in bodies.values())
     base = S.shape_faces(bodies["base"])
     assert len(base) == n_ln + 4
-    assert len(S.shape_faces(bodies["offset 0.5"])) == 2 * n_ln + 4
+    assert len(S.shape_faces(bodies["offset 0.5"])) == n_ln + 4  # one face per sub-patch
     # the kept faces come back as they were (areas, to OCCT's integration accuracy)
     src = S.OccShape(S.read_shape(_data("Ball.brep")))
     areas = np.array([_face_area(f) for f in base])

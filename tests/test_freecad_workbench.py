@@ -198,7 +198,7 @@ def test_offsets(headless):
     for key in ("Offset05", "OffsetM025"):
         item = off[key]
         assert item["valid"] and item["shape_valid"], key
-        assert item["faces"] == 2 * report["from_file"]["faces"]
+        assert item["faces"] == report["from_file"]["faces"]  # one face per sub-patch
         assert item["distance_error"] <= 1e-9 and item["distance_points"] >= 50
         assert item["SelfIntersections"] == 0 and item["ForwardError"] <= 1e-12
         assert item["degenerated_edges"] > 0

@@ -50,22 +50,50 @@ def octant():
     return lnsurf_cad.interpolate(mesh(V, F, N, random_similarity(5, (0.5, 20))))
 
 
-def test_offset_shell_valid_and_matches_core(octant):
+def _chart_uv(fam, rst):
+    """Face parameters (3T, M, 2) of the single-face offsets at base parameters rst."""
+    from lnsurf_cad.ln.offset_chart import face_parameters
+
+    pn = fam.surface.patch_normals[fam.rational].reshape(-1, 3, 3)
+    return face_parameters(fam.chart, pn, rst)
+
+
+def _exact_offset(s, rst, d):
+    """x + d·N/|N| of every sub-patch (T, 3, M, 3) at base parameters rst (M, 3)."""
+    from lnsurf_cad.bernstein import tri_basis
+
+    x = np.einsum("mn,tlnd->tlmd", tri_basis(4, rst), s.patches)
+    Nf = np.einsum("mk,tlkd->tlmd", rst, s.patch_normals)
+    return x + d * Nf / np.linalg.norm(Nf, axis=-1, keepdims=True)
+
+
+@pytest.mark.parametrize("single_face", [True, False])
+def test_offset_shell_valid_and_matches_core(octant, single_face):
     s = octant
     size = s.bbox_diagonal()
     fam = offset_family(s)
     base_shell = build_shell(s.to_shell_description())
+    rst = np.random.default_rng(0).dirichlet(np.ones(3), size=12)
     for d in (0.05 * size, -0.03 * size):
         off = fam.at(d)
-        desc = off.to_shell_description()
+        desc = off.to_shell_description(single_face=single_face)
+        assert desc.n_faces == (3 if single_face else 6) * s.n_elements
         shell = build_shell(desc)
         assert BRepCheck_Analyzer(shell).IsValid()
         assert _free_edges(shell) == _free_edges(base_shell)  # boundary only where the base has
-        # OCCT's evaluation of the faces it built equals the core's rational patches
-        xy = np.random.default_rng(0).random((12, 2)) * 0.98 + 0.01
-        occ = evaluate_faces(shell, xy)  # (F, M, 3) in face order (t, l, piece)
-        core = off.evaluate(_duffy(xy)).reshape(-1, len(xy), 3)
-        assert np.abs(occ - core).max() <= 1e-12 * size
+        if not single_face:
+            # OCCT's evaluation of the faces it built equals the core's rational patches
+            xy = np.random.default_rng(0).random((12, 2)) * 0.98 + 0.01
+            occ = evaluate_faces(shell, xy)  # (F, M, 3) in face order (t, l, piece)
+            core = off.evaluate(_duffy(xy)).reshape(-1, len(xy), 3)
+            assert np.abs(occ - core).max() <= 1e-12 * size
+            continue
+        # one trimmed face per sub-patch: OCCT's points at the chart parameters of base
+        # points are the exact offset x + d n̂ there, and the chart covers the sub-patch
+        uv = _chart_uv(fam, rst)
+        assert uv.min() > 0 and uv.max() < 1
+        occ = evaluate_faces(shell, uv)
+        assert np.abs(occ - _exact_offset(s, rst, d).reshape(occ.shape)).max() <= 1e-12 * size
 
 
 def test_closed_offset_is_a_closed_valid_shell():
@@ -96,22 +124,15 @@ def test_step_round_trip_forward_and_backward_distance(octant, tmp_path):
     for d in ds:
         shape = back[f"offset {d:g}"]
         faces = face_surfaces(shape)
-        assert len(faces) == 6 * s.n_elements
-        off = fam.at(d)
-        # forward: the STEP faces' points are x + d n̂ of the base at the same parameter
-        xy = rng.random((6, 2)) * 0.98 + 0.01
-        pts = evaluate_faces(shape, xy).reshape(s.n_elements, 3, 2, len(xy), 3)
-        rst = off.base_parameters(_duffy(xy))
-        from lnsurf_cad.bernstein import tri_basis
-
-        x = np.einsum("tlqmn,tlnd->tlqmd", tri_basis(4, rst), s.patches)
-        Nf = np.einsum("tlqmk,tlkd->tlqmd", rst, s.patch_normals)
-        ref = x + d * Nf / np.linalg.norm(Nf, axis=-1, keepdims=True)
-        assert np.abs(pts - ref).max() <= 1e-9 * size
+        assert len(faces) == 3 * s.n_elements  # one trimmed face per sub-patch
+        # forward: the STEP faces' points are x + d n̂ of the base at the same normal
+        rst = rng.dirichlet(np.ones(3), size=6)
+        pts = evaluate_faces(shape, _chart_uv(fam, rst))
+        assert np.abs(pts - _exact_offset(s, rst, d).reshape(pts.shape)).max() <= 1e-9 * size
         # backward: points sampled on the offset faces lie at |d| from the base shell
         pick = rng.choice(len(faces), size=25, replace=False)
-        xy1 = rng.random((25, 2)) * 0.9 + 0.05
-        for f, (u, v) in zip(pick, xy1, strict=True):
+        uv1 = _chart_uv(fam, rng.dirichlet(np.ones(3), size=1))[pick, 0]  # inside the trims
+        for f, (u, v) in zip(pick, uv1, strict=True):
             p = gp_Pnt()
             faces[f][1].D0(float(u), float(v), p)
             dist = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(p).Vertex(), base_back)

@@ -366,7 +366,7 @@ def test_interpolate_preview_and_report(octant_run):
     assert figs["mesh"]["triangles"] == mesh.n_faces == 100
     assert figs["elements"] == dict(method="ln", count=100, status={"regular": 100}, folded=0,
                                     flagged=0, parabolic=0)
-    assert [b["faces"] for b in figs["bodies"]] == [300, 600, 600]
+    assert [b["faces"] for b in figs["bodies"]] == [300, 300, 300]
     assert [o["distance"] for o in figs["offsets"]] == [2.0, -1.5]
     for o, line in zip(figs["offsets"], [ln for ln in summary.splitlines()
                                          if ln.strip().startswith("offset")], strict=True):
@@ -402,7 +402,7 @@ def test_preview_and_report_of_a_step_file(octant_run, capsys):
     figs = _figures(text)
     assert figs["source"] == "step"
     assert [(b["name"], b["n_faces"], b["valid"]) for b in figs["step"]] == [
-        ("base", 300, True), ("offset 2", 600, True), ("offset -1.5", 600, True)]
+        ("base", 300, True), ("offset 2", 300, True), ("offset -1.5", 300, True)]
     assert figs["step"][0]["g1_angle"] < 1e-8
     assert [b["distance"] for b in figs["step"]] == [None, 2.0, -1.5]
     assert all(b["backward_error"] < 1e-10 for b in figs["step"][1:])

@@ -199,14 +199,14 @@ def test_occt_reads_valid_shells(descs, written):
             for b in desc.blocks])
         err = np.abs(got - want).max() / desc.bbox_diagonal()
         assert err < 1e-14, (name, err)
-    # the offset's degenerate edges are rebuilt by OCCT
+    # the offset's faces are trimmed by circles (conic pcurves), none has a collapsed edge
     from OCP.TopExp import TopExp_Explorer
 
     exp, degenerated = TopExp_Explorer(bodies[1][1], TopAbs_EDGE), 0
     while exp.More():
         degenerated += BRep_Tool.Degenerated_s(TopoDS.Edge_s(exp.Current()))
         exp.Next()
-    assert degenerated > 0
+    assert degenerated == 0 and descs[1].blocks[0].pcurve_conic is not None
 
 
 @needs_occ
@@ -244,7 +244,8 @@ def load(path):
         lay = BSplineLayout(int(z[p + "du"]), int(z[p + "dv"]), z[p + "ku"], z[p + "mu"],
                             z[p + "kv"], z[p + "mv"])
         blocks.append(FaceBlock(lay, z[p + "poles"], get(p + "weights"), z[p + "loop_edges"],
-                                z[p + "loop_forward"], z[p + "pcurve_uv"], z[p + "element"]))
+                                z[p + "loop_forward"], z[p + "pcurve_uv"], z[p + "element"],
+                                pcurve_conic=get(p + "pcurve_conic")))
     return ShellDescription(str(z["name"]), z["vertices"], z["edge_vertices"], z["edge_poles"],
                             get("edge_weights"), tuple(blocks), z["boundary_edges"],
                             get("edge_degenerate"))
@@ -276,6 +277,8 @@ def _save_npz(desc, path: Path) -> None:
                        p + "pcurve_uv": b.pcurve_uv, p + "element": b.element})
         if b.weights is not None:
             arrays[p + "weights"] = b.weights
+        if b.pcurve_conic is not None:
+            arrays[p + "pcurve_conic"] = b.pcurve_conic
     np.savez(path, **arrays)
 
 

@@ -119,6 +119,20 @@ class OffsetFamily:
         return planar_elements(self.surface)
 
     @property
+    def chart(self):
+        """:class:`~.offset_chart.ChartFaces` of the rational sub-patches (3·R, in element
+        order), computed once: the single-face form written to the shell."""
+        cached = self.__dict__.get("_chart")
+        if cached is None and len(self.rational):
+            from .offset_chart import chart_faces
+
+            s = self.surface
+            cached = chart_faces(s.patches[self.rational].reshape(-1, 15, 3),
+                                 s.patch_normals[self.rational].reshape(-1, 3, 3))
+            object.__setattr__(self, "_chart", cached)
+        return cached
+
+    @property
     def approximate(self) -> np.ndarray:
         """(T,) bool: elements whose offset is approximated."""
         out = ~self.planar
@@ -181,13 +195,14 @@ class LNOffset:
         part = approximate_part(self)
         return float(part.max_error) if part is not None else 0.0
 
-    def to_shell_description(self, name: str | None = None):
-        """Kernel-neutral shell of (10, 10) faces: rational exact ones, translated planar
-        ones and approximate ones (see :mod:`.offset_shell`)."""
+    def to_shell_description(self, name: str | None = None, single_face: bool = True):
+        """Kernel-neutral shell of (10, 10) faces: rational exact ones (one trimmed face
+        per sub-patch, or two collapsed ones with ``single_face=False``), translated
+        planar ones and approximate ones (see :mod:`.offset_shell`)."""
         from .offset_shell import offset_shell_description
 
         nm = name if name is not None else f"offset {self.distance:g}"
-        return offset_shell_description(self, name=nm)
+        return offset_shell_description(self, name=nm, single_face=single_face)
 
     def self_intersections(self, samples: int = 16, seed: int = 0) -> np.ndarray:
         """Elements where the offset is singular or reversed: 1 − d·κᵢ ≤ 0 for a principal

@@ -250,8 +250,15 @@ def _exact_edge_deviation(fam, top, off, el, poles, exact_curve):
 # ---------------------------------------------------------------- the shell
 
 
-def offset_shell_description(off, name: str) -> ShellDescription:
-    """Shell description of an :class:`~lnsurf_cad.ln.offset.LNOffset`."""
+def offset_shell_description(off, name: str, single_face: bool = True) -> ShellDescription:
+    """Shell description of an :class:`~lnsurf_cad.ln.offset.LNOffset`.
+
+    Args:
+        off: the offset.
+        name: body name.
+        single_face: one trimmed face per rational sub-patch (:mod:`.offset_chart`);
+            False gives the two collapsed faces per sub-patch of earlier versions.
+    """
     fam = off.family
     s = fam.surface
     d = off.distance
@@ -375,7 +382,7 @@ def offset_shell_description(off, name: str) -> ShellDescription:
 
     blocks = []
     if R:
-        blocks.append(_rational_block(off, top, base_i, base_c, base_d))
+        blocks.extend(_rational_blocks(off, top, base_i, base_c, base_d, single_face))
     region = np.asarray(s.region)
     pl_el = pl[region[pl] < 0]  # planar elements outside planar regions: their own faces
     if len(pl_el):
@@ -423,26 +430,72 @@ def _side_pcurves(forward: np.ndarray) -> np.ndarray:
     return pc
 
 
-def _rational_block(off, top, base_i, base_c, base_d) -> FaceBlock:
+def _rational_blocks(off, top, base_i, base_c, base_d, single_face: bool) -> list[FaceBlock]:
+    """Faces of the rational elements: one trimmed face per sub-patch over its
+    stereographic chart (:mod:`.offset_chart`) where its weights are positive, else (or
+    with ``single_face=False``) the two collapsed faces R and B (:func:`_two_face_block`)."""
+    fam = off.family
+    R = len(fam.rational)
+    chart = fam.chart if single_face else None
+    ok = chart.ok.reshape(R, 3) if chart is not None else np.zeros((R, 3), bool)
+    blocks = []
+    if ok.any():
+        blocks.append(_chart_block(off, top, base_i, np.nonzero(ok.ravel())[0]))
+    if not ok.all():
+        blocks.append(_two_face_block(off, top, base_i, base_c, base_d,
+                                      np.nonzero(~ok.ravel())[0]))
+    return blocks
+
+
+def _outer_side(top, s, ft, fl):
+    e = s.face_edges[ft, fl]
+    return top.side_id[e, np.where(top.ef[e, 0] == ft, 0, 1)], s.face_edge_forward[ft, fl]
+
+
+def _chart_block(off, top, base_i, subs: np.ndarray) -> FaceBlock:
+    """One (10, 10) face per rational sub-patch ``subs`` (3·position + l), trimmed by its
+    three arcs: outer edge r→s, inner edge s→centre, inner edge centre→r (backwards)."""
+    fam = off.family
+    s = fam.surface
+    chart = fam.chart
+    poles, wts = chart.at(off.distance)
+    poles, wts = poles[subs], wts[subs]
+    fr, fl = subs // 3, subs % 3
+    ft = fam.rational[fr]
+    outer, fwd = _outer_side(top, s, ft, fl)
+    s_corner, r_corner = (fl + 2) % 3, (fl + 1) % 3
+    F = len(subs)
+    loop = np.stack([outer, base_i + 3 * ft + s_corner, base_i + 3 * ft + r_corner], axis=1)
+    forward = np.stack([fwd, np.ones(F, bool), np.zeros(F, bool)], axis=1)
+    conic = chart.pcurves[subs].copy()  # arcs r→s, s→centre, r→centre
+    conic[~fwd, 0] = conic[~fwd, 0, ::-1]  # the outer edge runs s→r: reversed arc
+    ends = conic[:, :, [0, 2], :2] / conic[:, :, [0, 2], 2:]
+    return FaceBlock(layout=BSplineLayout.bezier(DEG, DEG), poles=poles, weights=wts,
+                     loop_edges=loop, loop_forward=forward, pcurve_uv=ends, element=ft,
+                     part=fl, pcurve_conic=conic)
+
+
+def _two_face_block(off, top, base_i, base_c, base_d, subs: np.ndarray) -> FaceBlock:
+    """The regular patch R and the biangle B of rational sub-patches ``subs``, each over
+    the unit square with a collapsed side (:func:`.offset.duffy_matrix`)."""
     fam = off.family
     s = fam.surface
     R = len(fam.rational)
     num, den = off.numerator, off.denominator
     Tm = duffy_matrix(DEG).reshape((DEG + 1) ** 2, -1)  # (121, 66)
     n2 = (DEG + 1) ** 2
+    num = num.reshape(-1, 2, 66, 3)[subs]
+    den = den.reshape(-1, 2, 66)[subs]
     wts = (den.reshape(-1, 66) @ Tm.T).reshape(-1, DEG + 1, DEG + 1)
     numf = num.reshape(-1, 66, 3)
     hom = (Tm @ numf.transpose(1, 0, 2).reshape(66, -1)).reshape(n2, -1, 3)
     poles = (hom.transpose(1, 0, 2) / wts.reshape(-1, n2, 1)).reshape(-1, DEG + 1, DEG + 1, 3)
-    F = 6 * R
-    fr = np.repeat(np.arange(R), 6)  # position among the rational elements
+    sub = np.repeat(subs, 2)  # 3·position + l, for every face
+    F = len(sub)
+    fr, fl = sub // 3, sub % 3
     ft = fam.rational[fr]
-    fl = np.tile(np.repeat(np.arange(3), 2), R)
-    fq = np.tile(np.array([0, 1]), 3 * R)
-    sub = 3 * fr + fl
-    outer = top.side_id[s.face_edges[ft, fl], np.where(top.ef[s.face_edges[ft, fl], 0] == ft,
-                                                       0, 1)]
-    fwd = s.face_edge_forward[ft, fl]
+    fq = np.tile(np.array([0, 1]), len(subs))
+    outer, fwd = _outer_side(top, s, ft, fl)
     s_corner, r_corner = (fl + 2) % 3, (fl + 1) % 3
     loop = np.empty((F, 4), dtype=np.int64)
     forward = np.empty((F, 4), dtype=bool)

@@ -45,6 +45,14 @@ def _check_block(desc: ShellDescription, b: int, block: FaceBlock) -> None:
         raise InputError(f"{where} block {b}: loop_edges, loop_forward, pcurve_uv disagree")
     if nf == 0:
         return
+    if block.pcurve_conic is not None:
+        h = np.asarray(block.pcurve_conic)
+        if h.shape != le.shape + (3, 3) or not np.isfinite(h).all() or (h[..., 2] <= 0).any():
+            raise InputError(f"{where} block {b}: conic pcurves need shape {le.shape + (3, 3)}"
+                             " and positive weights")
+        ends = h[:, :, [0, 2], :2] / h[:, :, [0, 2], 2:]
+        if np.abs(ends - uv).max() > _UV_GAP * max(np.ptp(lay.knots_u), 1e-300):
+            raise InputError(f"{where} block {b}: conic pcurves do not end at pcurve_uv")
     if le.min() < 0 or le.max() >= len(desc.edge_vertices):
         raise InputError(f"{where} block {b}: loop_edges refer to missing edges")
     srt = np.sort(le, axis=1)

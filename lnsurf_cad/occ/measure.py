@@ -84,6 +84,11 @@ def offset_backward_error(base_desc, offset_desc, distance: float, size: float,
         trimmed = blk.layout.degree_u == 4  # the translated planar faces: u + v <= 1
         if trimmed and x + y > 1:
             x, y = 1 - x, 1 - y
+        if blk.pcurve_conic is not None:  # trimmed by arcs: a point of their corners' hull
+            corners = np.where(blk.loop_forward[f][:, None], blk.pcurve_uv[f, :, 0],
+                               blk.pcurve_uv[f, :, 1])
+            w = 0.1 + 0.7 * rng.dirichlet(np.ones(len(corners)))
+            x, y = (w @ corners).tolist()
         _face_surface(blk, f).D0(x, y, p)
         base_face = 3 * int(blk.element[f]) + int(blk.part[f])
         proj = GeomAPI_ProjectPointOnSurf(p, _face_surface(base_block, _base_index(

@@ -165,6 +165,9 @@ class _PCurves:
         self._mults = _int_array([2, 2])
         self._poles = TColgp_Array1OfPnt2d(1, 2)
         self._p0, self._p1 = gp_Pnt2d(), gp_Pnt2d()
+        self._cpoles = TColgp_Array1OfPnt2d(1, 3)
+        self._cweights = TColStd_Array1OfReal(1, 3)
+        self._cmults = _int_array([3, 3])
 
     def get(self, u0: float, v0: float, u1: float, v1: float) -> Geom2d_BSplineCurve:
         self._p0.SetCoord(u0, v0)
@@ -172,6 +175,15 @@ class _PCurves:
         self._poles.SetValue(1, self._p0)
         self._poles.SetValue(2, self._p1)
         return Geom2d_BSplineCurve(self._poles, self._knots, self._mults, 1)
+
+    def conic(self, h) -> Geom2d_BSplineCurve:
+        """Rational quadratic pcurve from homogeneous control points (u·w, v·w, w) ×3."""
+        for k in range(3):
+            hu, hv, w = h[3 * k: 3 * k + 3]
+            self._p0.SetCoord(hu / w, hv / w)
+            self._cpoles.SetValue(k + 1, self._p0)
+            self._cweights.SetValue(k + 1, w)
+        return Geom2d_BSplineCurve(self._cpoles, self._cweights, self._knots, self._cmults, 2)
 
 
 class _SurfaceFactory:
@@ -225,11 +237,18 @@ def _make_faces(
     weights = None
     if block.weights is not None:
         weights = iter(np.asarray(block.weights, dtype=float).reshape(-1).tolist())
-    uit = iter(np.asarray(block.pcurve_uv, dtype=float).reshape(-1).tolist())
+    conic = block.pcurve_conic is not None
+    if conic:
+        rows = np.asarray(block.pcurve_conic, dtype=float).reshape(-1, 9).tolist()
+        make_pcurve = pcurves.conic
+    else:
+        uit = iter(np.asarray(block.pcurve_uv, dtype=float).reshape(-1).tolist())
+        rows = zip(uit, uit, uit, uit, strict=False)
+        make_pcurve = lambda uv: pcurves.get(*uv)  # noqa: E731
     loop_items = zip(
         block.loop_edges.reshape(-1).tolist(),
         block.loop_forward.reshape(-1).tolist(),
-        zip(uit, uit, uit, uit, strict=False),
+        rows,
         strict=False,
     )
     reversed_edges = [e.Reversed() for e in edges]
@@ -241,7 +260,7 @@ def _make_faces(
         builder.MakeWire(wire)
         for e, forward, uv in islice(loop_items, n_loop):
             edge = edges[e]
-            builder.UpdateEdge(edge, pcurves.get(*uv), face, tol)
+            builder.UpdateEdge(edge, make_pcurve(uv), face, tol)
             builder.Add(wire, edge if forward else reversed_edges[e])
         wire.Closed(True)
         builder.Add(face, wire)

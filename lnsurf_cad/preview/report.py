@@ -410,11 +410,11 @@ def _step_section(step, note: str) -> str:
          "backward error (× max(size, |d|))"], rows)
         + "<p class=\"meta\">Measured on the B-rep as OCCT reads it: G¹ angle = angle of the "
         "two faces' normals at 5 points of every shared edge, each face evaluated at its own "
-        "pcurve; position gap = distance between those two surface points. The faces of an "
-        "exact offset include thin biangles (between a small circle and a great arc of the "
-        "normal sphere) and faces with collapsed sides, where normals computed from the "
-        "derivatives are ill-conditioned: there OCCT's angle is accurate to about 1e-6 rad "
-        "only (the offset itself is G¹ exactly, its normals are the base's).</p>")
+        "pcurve; position gap = distance between those two surface points. Exact offsets "
+        "written by lnsurf-cad since 2026-12-17 are one trimmed face per sub-patch without "
+        "collapsed sides (angles read back about 1e-13 rad); older files had thin biangles "
+        "and collapsed sides, where OCCT's angle is accurate to about 1e-6 rad only (the "
+        "offset itself is G¹ exactly, its normals are the base's).</p>")
     base = step[0]
     if base["worst_edges"]:
         out += (f"<p>Worst shared edges of '{_esc(base['name'])}':</p>" + _table(

@@ -15,7 +15,8 @@ runs ``BRepTools::Read`` — the same ``BRep_Builder`` calls as the OCP adapter:
 * one vertex per description vertex;
 * one edge per description edge: its exact Bézier curve on [0, 1] (``edge_poles``,
   ``edge_weights``), start vertex FORWARD, end vertex REVERSED, and one degree-1 B-spline
-  pcurve on [0, 1] per face using it (``pcurve_uv``, in the edge's own direction), so the
+  pcurve on [0, 1] per face using it (``pcurve_uv``, or the rational quadratic of
+  ``pcurve_conic``, in the edge's own direction), so the
   edge is SameParameter/SameRange by construction; degenerate edges (``edge_degenerate``)
   get no 3D curve, the degenerated flag and the same vertex at both ends;
 * one face per description face: its B-spline surface (poles, weights, knots), one wire
@@ -198,6 +199,13 @@ def brep_lines(desc, tol: float | None = None) -> Iterator[str]:
     # plane the edge's own curve in plane coordinates (same degree, weights, parameter)
     yield f"Curve2ds {n_pcurves}"
     for b in desc.blocks:
+        if getattr(b, "pcurve_conic", None) is not None:
+            # rational quadratic (circle arcs in the face's domain): poles u v w, 3 of them
+            h = np.asarray(b.pcurve_conic, dtype=float).reshape(-1, 3, 3)
+            pts = np.concatenate([h[..., :2] / h[..., 2:], h[..., 2:]], axis=-1)
+            for row in _rows(pts.reshape(-1, 9)):
+                yield "7 1 0 2 3 2 " + row + " 0 3 1 3"
+            continue
         for row in _rows(b.pcurve_uv.reshape(-1, 4)):
             yield "7 0 0 1 2 2 " + row + " 0 2 1 2"
     for pf in planar:
