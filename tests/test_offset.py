@@ -74,6 +74,72 @@ def test_offsets_are_exact_forward(name):
     assert len(desc.boundary_edges) == len(base.boundary_edges)
 
 
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_single_face_offsets_exact_oriented_and_shared(name):
+    """Issue 11 item 1: one trimmed (10, 10) face per sub-patch over the stereographic
+    chart. Under a random similarity, on elliptic, hyperbolic and closed data: every
+    sub-patch is in that form (positive weights), its points at the chart parameter of a
+    base point are x + d n̂ there (≤ 1e-12 × size), the face normal x_u × x_v points along
+    the base normal (the chart keeps the orientation, also where the Gauss map reverses
+    it), and the faces meet their shared edge curves along their conic pcurves."""
+    from lnsurf_cad.bernstein import tri_basis
+    from lnsurf_cad.ln.offset_chart import evaluate, face_parameters
+
+    V, F, N = SHAPES[name]()
+    s = lnsurf_cad.interpolate(mesh(V, F, N, random_similarity(12)))
+    fam = offset_family(s)
+    size = s.bbox_diagonal()
+    chart = fam.chart
+    assert chart.ok.all() and (chart.D > 0).all()
+    pn = s.patch_normals[fam.rational].reshape(-1, 3, 3)
+    pts = s.patches[fam.rational].reshape(-1, 15, 3)
+    rst = np.random.default_rng(4).dirichlet(np.ones(3), size=10)
+    uv = face_parameters(chart, pn, rst)
+    assert uv.min() > 0 and uv.max() < 1  # the chart rectangle covers the sub-patch
+    x = np.einsum("mn,pnd->pmd", tri_basis(4, rst), pts)
+    Nf = np.einsum("mk,pkd->pmd", rst, pn)
+    n = Nf / np.linalg.norm(Nf, axis=-1, keepdims=True)
+    for d in (0.01 * size, -0.02 * size, 0.3 * size):
+        assert np.abs(evaluate(chart, d, uv) - (x + d * n)).max() <= 1e-12 * size
+    d, h = 0.01 * size, 1e-6
+    xu = evaluate(chart, d, uv + [h, 0]) - evaluate(chart, d, uv - [h, 0])
+    xv = evaluate(chart, d, uv + [0, h]) - evaluate(chart, d, uv - [0, h])
+    assert (np.einsum("pmd,pmd->pm", np.cross(xu, xv), n) > 0).all()
+    desc = fam.at(0.05 * size).to_shell_description()
+    assert desc.n_faces == 3 * s.n_elements and desc.blocks[0].pcurve_conic is not None
+    assert shell_edge_gap(desc) <= 1e-12
+    assert desc.edge_degenerate is None or not desc.edge_degenerate.any()
+
+
+@pytest.mark.parametrize("spread", [0.05, 0.3, 0.8])
+def test_chart_faces_of_random_sub_patches(spread):
+    """Random quartic sub-patches with random normal triples: the chart faces reproduce
+    x + d·N/|N| wherever their weights are positive.  Positive weights need Σ > 0 over
+    the whole chart rectangle, i.e. the great circle Σ = 0 away from the rectangle's
+    corners; it comes close where the vertex normal lengths differ a lot or the normals
+    are nearly coplanar.  Real LN surfaces have length ratios of 1.0-1.3 and 99.9-100 %
+    of their sub-patches in this form (benchmarks/bench_offset_faces.py); with the random
+    lengths 0.85-1.15 here at least 90 %, the rest keep the two-face form."""
+    from lnsurf_cad.bernstein import tri_basis
+    from lnsurf_cad.ln.offset_chart import chart_faces, evaluate, face_parameters
+
+    rng = np.random.default_rng(7)
+    pn = _random_normals(300, spread, 8)
+    pn = pn / np.linalg.norm(pn, axis=-1, keepdims=True) * rng.uniform(0.85, 1.15, (300, 3, 1))
+    pts = rng.normal(size=(300, 15, 3))
+    chart = chart_faces(pts, pn)
+    ok = chart.ok
+    assert ok.mean() >= (0.9 if spread <= 0.3 else 0.6)
+    assert (chart.D[ok] > 0).all()
+    rst = rng.dirichlet(np.ones(3), size=8)
+    uv = face_parameters(chart, pn, rst)
+    x = np.einsum("mn,pnd->pmd", tri_basis(4, rst), pts)
+    Nf = np.einsum("mk,pkd->pmd", rst, pn)
+    ref = x + 0.7 * Nf / np.linalg.norm(Nf, axis=-1, keepdims=True)
+    err = np.abs(evaluate(chart, 0.7, uv) - ref)[ok].max()
+    assert err <= 1e-11 * np.abs(pts).max()
+
+
 def test_zero_offset_reproduces_base_and_offsets_are_symmetric():
     V, F, N = ellipsoid_patch(8)
     s = lnsurf_cad.interpolate(mesh(V, F, N))

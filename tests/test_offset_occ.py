@@ -129,6 +129,21 @@ def test_step_round_trip_forward_and_backward_distance(octant, tmp_path):
         rst = rng.dirichlet(np.ones(3), size=6)
         pts = evaluate_faces(shape, _chart_uv(fam, rst))
         assert np.abs(pts - _exact_offset(s, rst, d).reshape(pts.shape)).max() <= 1e-9 * size
+        # normals across the offset's edges, as OCCT computes them from the faces it read
+        # (issue 11: ~1e-6 rad with the collapsed two-face form). OCCT's own STEP writer
+        # (this file) rounds every real to 12 significant digits, which costs ~1e-10 rad;
+        # the native writer (the default, 17 digits) keeps ~3e-11 (below)
+        from lnsurf_cad.preview.step_source import _Topology, measure_g1
+
+        g1, gap = measure_g1(_Topology(shape), size)[:2]
+        assert g1 <= 1e-8 and gap <= 1e-10
+        from lnsurf_cad.step_writer import write_step_native
+
+        native = tmp_path / "native.step"
+        desc = fam.at(d).to_shell_description("o")
+        write_step_native([s.to_shell_description(), desc], native)
+        g1, gap = measure_g1(_Topology(dict(read_step(native))["o"]), size)[:2]
+        assert g1 <= 1e-9 and gap <= 1e-12
         # backward: points sampled on the offset faces lie at |d| from the base shell
         pick = rng.choice(len(faces), size=25, replace=False)
         uv1 = _chart_uv(fam, rng.dirichlet(np.ones(3), size=1))[pick, 0]  # inside the trims
@@ -153,3 +168,27 @@ def test_backward_error_by_occt_projection(octant):
     # a wrong distance is caught: the measurement can fail
     off = fam.at(0.03 * size).to_shell_description()
     assert offset_backward_error(base, off, 0.031 * size, size, samples=20) > 1e-4
+
+
+def test_single_and_two_face_sub_patches_share_their_edges(octant):
+    """Sub-patches whose chart weights are not all positive keep the two-face form
+    (turbine tessellation: 3 of 4,329); both forms use the same standard-form edge curves,
+    so a mixed offset is one valid shell.  Here every third sub-patch is put in the
+    two-face form."""
+    from dataclasses import replace
+
+    from lnsurf_cad.checks import shell_edge_gap
+
+    s = octant
+    size = s.bbox_diagonal()
+    fam = offset_family(s)
+    mask = np.ones(len(fam.chart.ok), bool)
+    mask[::3] = False
+    object.__setattr__(fam, "_chart", replace(fam.chart, ok=mask))
+    desc = fam.at(0.03 * size).to_shell_description()
+    assert [b.pcurve_conic is not None for b in desc.blocks] == [True, False]
+    assert desc.blocks[0].n_faces == mask.sum() and desc.blocks[1].n_faces == 2 * (~mask).sum()
+    assert shell_edge_gap(desc) <= 1e-12
+    shell = build_shell(desc)
+    assert BRepCheck_Analyzer(shell).IsValid()
+    assert _free_edges(shell) == _free_edges(build_shell(s.to_shell_description()))

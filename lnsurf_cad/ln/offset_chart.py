@@ -47,7 +47,7 @@ from math import comb
 
 import numpy as np
 
-from ..bernstein import multinomials, tri_indices
+from ..bernstein import tri_indices
 
 DEG = 10
 #: the chart rectangle is the bounding box of the trimmed region, widened by this
@@ -144,24 +144,25 @@ def _scale(n: int) -> np.ndarray:
 
 
 def tensor_product(a, pa, b, pb):
-    """Product of tensor Bernstein polynomials a (P, pa₀+1, pa₁+1, ...) and
-    b (P, pb₀+1, pb₁+1, ...) (trailing axes broadcast): exact, by convolution of the
-    binomially scaled coefficients."""
+    """Product of tensor Bernstein polynomials in coefficient-major layout,
+    a (pa₀+1, pa₁+1, ...) and b (pb₀+1, pb₁+1, ...) (trailing batch axes broadcast):
+    exact, by convolution of the binomially scaled coefficients."""
     (p0, p1), (q0, q1) = pa, pb
-    sa = a * (_scale(p0)[:, None] * _scale(p1)[None, :]).reshape((1, p0 + 1, p1 + 1)
-                                                                  + (1,) * (a.ndim - 3))
-    sb = b * (_scale(q0)[:, None] * _scale(q1)[None, :]).reshape((1, q0 + 1, q1 + 1)
-                                                                  + (1,) * (b.ndim - 3))
-    shape = np.broadcast_shapes(sa.shape[3:], sb.shape[3:])
-    out = np.zeros((max(len(a), len(b)), p0 + q0 + 1, p1 + q1 + 1) + shape)
+    sa = a * _grid_scale(p0, p1, a.ndim)
+    sb = b * _grid_scale(q0, q1, b.ndim)
+    shape = np.broadcast_shapes(sa.shape[2:], sb.shape[2:])
+    out = np.zeros((p0 + q0 + 1, p1 + q1 + 1) + shape)
     if (p0 + 1) * (p1 + 1) > (q0 + 1) * (q1 + 1):
         sa, sb, (p0, p1), (q0, q1) = sb, sa, (q0, q1), (p0, p1)
     for i in range(p0 + 1):
         for j in range(p1 + 1):
-            out[:, i:i + q0 + 1, j:j + q1 + 1] += sa[:, i:i + 1, j:j + 1] * sb
-    n0, n1 = out.shape[1] - 1, out.shape[2] - 1
-    return out / (_scale(n0)[:, None] * _scale(n1)[None, :]).reshape(
-        (1, n0 + 1, n1 + 1) + (1,) * (out.ndim - 3))
+            out[i:i + q0 + 1, j:j + q1 + 1] += sa[i, j] * sb
+    return out / _grid_scale(out.shape[0] - 1, out.shape[1] - 1, out.ndim)
+
+
+def _grid_scale(n0: int, n1: int, ndim: int) -> np.ndarray:
+    return (_scale(n0)[:, None] * _scale(n1)[None, :]).reshape(
+        (n0 + 1, n1 + 1) + (1,) * (ndim - 2))
 
 
 def _sphere_chart(box, frame):
@@ -180,24 +181,43 @@ def _sphere_chart(box, frame):
     return U, W
 
 
+def _linear_combination(parts, deg, forms):
+    """Σ_c forms[c] · parts[c] for (2, 2) forms and (deg) parts, coefficient-major: one
+    scaled convolution for the three products."""
+    n0, n1 = deg
+    sp = [p * _grid_scale(n0, n1, p.ndim) for p in parts]
+    sf = [f * _grid_scale(2, 2, f.ndim) for f in forms]
+    out = np.zeros((n0 + 3, n1 + 3) + np.broadcast_shapes(sp[0].shape[2:], sf[0].shape[2:]))
+    for i in range(3):
+        for j in range(3):
+            out[i:i + n0 + 1, j:j + n1 + 1] += (sf[0][i, j] * sp[0] + sf[1][i, j] * sp[1]
+                                                + sf[2][i, j] * sp[2])
+    return out / _grid_scale(n0 + 2, n1 + 2, out.ndim)
+
+
 def _compose(b, rst):
-    """X = Σ b_ijk B⁴_ijk(ρ, σ, τ) (P, 9, 9, 3) and Σ⁴ (P, 9, 9) for (2, 2) ρ, σ, τ."""
-    pw = []
-    for c in range(3):
-        r = rst[..., c]
-        seq = [np.ones((len(r), 1, 1)), r]
-        for a in range(2, 5):
-            seq.append(tensor_product(seq[-1], (2 * a - 2, 2 * a - 2), r, (2, 2)))
-        pw.append(seq)
-    mult = multinomials(4)
-    X = np.zeros((len(b), 9, 9, 3))
-    S4 = np.zeros((len(b), 9, 9))
-    for m, (i, j, k) in enumerate(tri_indices(4)):
-        mono = tensor_product(pw[0][i], (2 * i, 2 * i), pw[1][j], (2 * j, 2 * j))
-        mono = mult[m] * tensor_product(mono, (2 * (i + j),) * 2, pw[2][k], (2 * k, 2 * k))
-        X += mono[..., None] * b[:, m, None, None, :]
-        S4 += mono
-    return X, S4
+    """X = Σ b_ijk B⁴_ijk(ρ, σ, τ) (9, 9, P, 3) and Σ⁴ (9, 9, P) for (2, 2) ρ, σ, τ
+    (3, 3, P, 3), coefficient-major.
+
+    By de Casteljau's algorithm with polynomial arguments: level m holds the degree-(4 − m)
+    triangular net whose points are (2m, 2m) tensor polynomials, each the sum of ρ, σ, τ
+    times three points of the level before (B⁴ is the 4-fold blossom of the linear forms).
+    """
+    r = [rst[..., c][..., None] for c in range(3)]  # (3, 3, P, 1)
+    net = {tuple(ijk): b[:, m] for m, ijk in enumerate(tri_indices(4))}  # (P, 3) constants
+    for m in range(1, 5):
+        deg = (2 * (m - 1),) * 2
+        nxt = {}
+        for i, j, k in tri_indices(4 - m):
+            parts = [net[(i + 1, j, k)], net[(i, j + 1, k)], net[(i, j, k + 1)]]
+            if m == 1:  # constants times the (2, 2) forms
+                nxt[(i, j, k)] = sum(rc * p for rc, p in zip(r, parts, strict=True))
+            else:
+                nxt[(i, j, k)] = _linear_combination(parts, deg, r)
+        net = nxt
+    sig = rst.sum(axis=-1)  # Σ, (2, 2)
+    s2 = tensor_product(sig, (2, 2), sig, (2, 2))
+    return net[(0, 0, 0)], tensor_product(s2, (4, 4), s2, (4, 4))
 
 
 def chart_faces(patches, normals) -> ChartFaces:
@@ -223,13 +243,16 @@ def chart_faces(patches, normals) -> ChartFaces:
     h = chart.copy()
     h[..., 0] = (chart[..., 0] - lo[:, None, None, 0] * chart[..., 2]) / span[:, None, None, 0]
     h[..., 1] = (chart[..., 1] - lo[:, None, None, 1] * chart[..., 2]) / span[:, None, None, 1]
-    U, W = _sphere_chart(box, frame)
+    U, W = _sphere_chart(box, frame)  # (P, 3, 3, 3), (P, 3, 3)
     Minv = np.linalg.inv(np.transpose(normals, (0, 2, 1)))  # M = [n1 n2 n3] (columns)
-    rst = np.einsum("pij,pabj->pabi", Minv, U)  # (ρ, σ, τ) = M⁻¹U
+    Uc = np.ascontiguousarray(U.transpose(1, 2, 0, 3))  # coefficient-major (3, 3, P, 3)
+    Wc = np.ascontiguousarray(W.transpose(1, 2, 0))
+    rst = np.einsum("pij,abpj->abpi", Minv, Uc)  # (ρ, σ, τ) = M⁻¹U
     X, S4 = _compose(patches, rst)
-    A = tensor_product(X, (8, 8), W[..., None], (2, 2))  # W·X
-    Bd = tensor_product(S4[..., None], (8, 8), U, (2, 2))  # Σ⁴·U
-    D = tensor_product(S4, (8, 8), W, (2, 2))  # W·Σ⁴
+    A = tensor_product(X, (8, 8), Wc[..., None], (2, 2))  # W·X
+    Bd = tensor_product(S4[..., None], (8, 8), Uc, (2, 2))  # Σ⁴·U
+    D = tensor_product(S4, (8, 8), Wc, (2, 2))  # W·Σ⁴
+    A, Bd, D = (np.ascontiguousarray(np.moveaxis(x, 2, 0)) for x in (A, Bd, D))
     ok = (D > 0).all(axis=(1, 2)) & np.isfinite(A).all(axis=(1, 2, 3))
     return ChartFaces(A=A, Bd=Bd, D=D, pcurves=h, ok=ok, box=box, frame=frame)
 
