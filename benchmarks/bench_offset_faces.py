@@ -7,7 +7,8 @@ description, native STEP write time and size (17 digits; 12 digits; .stpZ), KB p
 triangle, and, read back from the STEP with OCCT (inputs up to --occt-max triangles): the
 largest normal angle across the offset's shared edges and the backward distance error.
 
-    python benchmarks/bench_offset_faces.py [--occt-max 2000] [--out benchmarks/results/offset_faces.md]
+    python benchmarks/bench_offset_faces.py [--occt-max 2000] \
+        [--out benchmarks/results/offset_faces.md]
 """
 
 from __future__ import annotations

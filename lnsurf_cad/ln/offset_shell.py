@@ -3,7 +3,12 @@ approximate faces, sharing their edges.
 
 Three kinds of element (:class:`~lnsurf_cad.ln.offset.OffsetFamily`):
 
-* **rational** LN elements: each rational triangular offset piece (degree 10) is rewritten
+* **rational** LN elements: one trimmed rational (10, 10) face per sub-patch over the
+  stereographic chart of its normals, bounded by its three edges with conic pcurves and
+  no collapsed side (:mod:`.offset_chart`, the default).  Where the chart's weights are
+  not all positive (99.9-100 % of real sub-patches are fine), or with
+  ``single_face=False``, the two-face form below:
+  each rational triangular offset piece (degree 10) is rewritten
   exactly over the unit square by (u, v, w) = ((1-y)(1-x), (1-y)x, y)
   (:func:`.offset.duffy_matrix`): positive triangular weights give positive tensor
   weights (OCCT rejects others); the faces are untrimmed, their boundaries iso-lines with
@@ -15,8 +20,10 @@ Three kinds of element (:class:`~lnsurf_cad.ln.offset.OffsetFamily`):
 * **approximate** elements (fallback and parabolic ones): one polynomial (10, 10) face
   per sub-patch over the same square, collapsed at the centre (:mod:`.offset_approx`).
 
-Square sides (CCW loop y=0, x=1, y=1, x=0) of sub-patch l (corners r, s, t =
-v[(l+1)%3], v[(l+2)%3], centre):
+Chart face of sub-patch l (corners r, s, t = v[(l+1)%3], v[(l+2)%3], centre): loop outer
+mesh edge r→s | inner edge s→centre | inner edge r→centre (traversed backwards).
+
+Square sides (CCW loop y=0, x=1, y=1, x=0) of the two-face form:
 
     R:      y=0 outer mesh edge r→s | x=1 inner edge s→centre | y=1 collapsed at centre |
             x=0 small circle edge r→centre (traversed backwards)
