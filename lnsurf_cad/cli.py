@@ -48,6 +48,11 @@ def _parser() -> argparse.ArgumentParser:
         help="also write the exact offset at distance D (positive along the normals); "
         "repeat for several",
     )
+    ip.add_argument(
+        "--solid", type=float, action="append", default=[], metavar="D",
+        help="also write the thick solid between the surface and its exact offset at D "
+        "(side walls along the mesh boundary, exact where the offset is); repeat for several",
+    )
     ip.add_argument("--allow-folds", action="store_true",
                     help="write the surface even if some elements stay folded (flagged)")
     ip.add_argument("--strict-input", action="store_true",
@@ -102,15 +107,16 @@ def check_offsets(args) -> None:
     (repeats are dropped, keeping the order, so no two bodies share a name)."""
     import math
 
-    seen: list[float] = []
-    for d in args.offset or []:
-        if not math.isfinite(d) or d == 0:
-            raise InputError(f"--offset {d:g}: an offset distance must be a finite, non-zero "
-                             "number (0 is the base surface itself)")
-        if d not in seen:
-            seen.append(d)
-    if args.offset is not None:
-        args.offset = seen
+    for opt, attr in (("--offset", "offset"), ("--solid", "solid")):
+        seen: list[float] = []
+        for d in getattr(args, attr, None) or []:
+            if not math.isfinite(d) or d == 0:
+                raise InputError(f"{opt} {d:g}: an offset distance must be a finite, "
+                                 "non-zero number (0 is the base surface itself)")
+            if d not in seen:
+                seen.append(d)
+        if getattr(args, attr, None) is not None:
+            setattr(args, attr, seen)
 
 
 def check_step_size_options(args) -> None:
@@ -178,6 +184,8 @@ class _Progress:
 def _interpolate(args) -> int:
     from . import interpolate, read_mesh
 
+    if args.method == "linnor" and args.solid:
+        raise InputError("--solid: LINNOR surfaces have no exact offsets; use --method ln")
     if args.method == "linnor" and args.offset:
         raise InputError(
             "--offset: LINNOR surfaces have no exactly rational offsets (their normals are "
@@ -224,12 +232,30 @@ def _interpolate(args) -> int:
             offsets = offset_bodies(surface, args.offset)
             bodies += [o[2] for o in offsets]
             times["offsets"] = time.perf_counter() - t
+        solids = []
+        if args.solid:
+            from .ln.thicken import steiner_volume, thick_solid_description
+
+            prog("solids", 0.65)
+            t = time.perf_counter()
+            for d in args.solid:
+                sd = thick_solid_description(surface, d, name=f"solid {d:g}")
+                solids.append({"thickness": d, "name": sd.name, "faces": sd.n_faces,
+                               "volume": steiner_volume(surface, d)})
+                bodies.append(sd)
+            times["solids"] = time.perf_counter() - t
         prog("OCCT shells", 0.7)
         from .occ import build_shell, write_step
 
         t = time.perf_counter()
         shapes = [(b.name, build_shell(b)) for b in bodies]
         times["occt"] = time.perf_counter() - t
+        if solids:
+            from .occ.measure import solid_volume
+
+            by_name = dict(shapes)
+            for so in solids:
+                so["occt_volume"], so["valid"] = solid_volume(by_name[so["name"]])
         if offsets:
             from .occ.measure import offset_backward_error
 
@@ -258,6 +284,7 @@ def _interpolate(args) -> int:
 
         figs = surface_figures(mesh, surface, ex)
         figs["offsets"] = [offset_figures(surface, o, args.offset_tol) for o in offsets]
+        figs["solids"] = solids
         figs["step"] = step_figures(args, bodies, surface.bbox_diagonal())
         figs["times"] = times
     if not args.quiet:

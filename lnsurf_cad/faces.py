@@ -140,6 +140,9 @@ class ShellDescription:
             follow its curve (approximate faces next to exact ones); 0 or None: they
             share it exactly.
         planar_faces: trimmed plane faces (after the blocks' faces).
+        solid: the shell is closed and bounds a solid (faces oriented outwards): written
+            as a solid (STEP MANIFOLD_SOLID_BREP, an OCCT/FreeCAD solid), e.g. the thick
+            solids of :mod:`lnsurf_cad.ln.thicken`.
     """
 
     name: str
@@ -152,6 +155,7 @@ class ShellDescription:
     edge_degenerate: np.ndarray | None = None
     edge_tolerance: np.ndarray | None = None
     planar_faces: tuple[PlanarFace, ...] = ()
+    solid: bool = False
 
     @property
     def n_faces(self) -> int:

@@ -490,21 +490,25 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         starts = np.array([0, len(face_ids)])
         shell_refs = [p + 11]
         piece_closed = [closed]
+    # a solid (closed shell, faces outwards): MANIFOLD_SOLID_BREP in an advanced B-rep
+    solid = bool(getattr(desc, "solid", False)) and n_pieces == 1 and closed and extra is None
+    rep_kind = ("ADVANCED_BREP_SHAPE_REPRESENTATION" if solid
+                else "MANIFOLD_SURFACE_SHAPE_REPRESENTATION")
     head = [
         f"#{p}=PRODUCT('{name}','{name}','',(#{ctx_ids['product']}));",
         f"#{p + 1}=PRODUCT_DEFINITION_FORMATION('','',#{p});",
         f"#{p + 2}=PRODUCT_DEFINITION('design','',#{p + 1},#{ctx_ids['definition']});",
         f"#{p + 3}=PRODUCT_DEFINITION_SHAPE('','',#{p + 2});",
         f"#{p + 4}=SHAPE_DEFINITION_REPRESENTATION(#{p + 3},#{p + 5});",
-        f"#{p + 5}=MANIFOLD_SURFACE_SHAPE_REPRESENTATION('{name}',(#{p + 10},#{p + 6}),"
-        f"#{p + 13});",
+        f"#{p + 5}={rep_kind}('{name}',(#{p + 10},#{p + 6}),#{p + 13});",
         f"#{p + 6}=AXIS2_PLACEMENT_3D('',#{p + 7},#{p + 8},#{p + 9});",
         f"#{p + 7}=CARTESIAN_POINT('',(0.,0.,0.));",
         f"#{p + 8}=DIRECTION('',(0.,0.,1.));",
         f"#{p + 9}=DIRECTION('',(1.,0.,0.));",
-        f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',("
-        + ",".join(f"#{r}" for r in shell_refs)
-        + ("" if extra is None else f",#{x_shell}") + "));",
+        (f"#{p + 10}=MANIFOLD_SOLID_BREP('{name}',#{p + 11});" if solid else
+         f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',("
+         + ",".join(f"#{r}" for r in shell_refs)
+         + ("" if extra is None else f",#{x_shell}") + "));"),
     ]
     f.write(("\n".join(head) + "\n").encode("ascii"))
     for i, ref in enumerate(shell_refs):

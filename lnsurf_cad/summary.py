@@ -187,6 +187,12 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
         out.append(f"  offset {o['distance']:<+8g} exact on {100 * o['exact_area_share']:.1f}% "
                    f"of the area (forward error {o['forward_error']:.1e} x size{bks}){approx}"
                    f"{opened}{warn}")
+    for so in figs.get("solids", ()):
+        rel = abs(so["occt_volume"] - so["volume"]) / max(abs(so["volume"]), 1e-300)
+        out.append(f"  solid {so['thickness']:<+9g}{so['faces']} faces, closed, "
+                   f"{'valid' if so['valid'] else 'NOT VALID'} (BRepCheck), volume "
+                   f"{so['volume']:.10g} (Steiner formula; OCCT's {so['occt_volume']:.10g}, "
+                   f"relative difference {rel:.1e})")
     st = figs.get("step")
     if st:
         moved = ("every number as the exact double" if st["digits"] >= 17 else

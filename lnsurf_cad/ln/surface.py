@@ -191,6 +191,16 @@ class LNSurface:
 
         return offset_surface(self, distance)
 
+    def thicken(self, distance: float, name: str | None = None):
+        """The thick solid between the surface and its exact offset at ``distance``, with
+        side walls along the mesh boundary, as a kernel-neutral closed shell flagged
+        ``solid`` (:mod:`.thicken`; ``lnsurf_cad.occ.build_shell`` makes it an OCCT
+        solid).  Raises ConstructionError where the offset self-intersects, at creases
+        and for closed surfaces."""
+        from .thicken import thick_solid_description
+
+        return thick_solid_description(self, distance, name=name)
+
     def to_shell_description(self, name: str = "base"):
         """The kernel-neutral shell description of the base surface (lnsurf_cad.faces)."""
         from .shell import ln_shell_description

@@ -100,3 +100,15 @@ def offset_backward_error(base_desc, offset_desc, distance: float, size: float,
             continue
         worst = max(worst, abs(proj.LowerDistance() - abs(distance)))
     return worst / size
+
+
+def solid_volume(shape) -> tuple[float, bool]:
+    """(volume by OCCT's adaptive integration over the faces, BRepCheck validity) of a
+    solid."""
+    from OCP.BRepCheck import BRepCheck_Analyzer
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    props = GProp_GProps()
+    BRepGProp.VolumeProperties_s(shape, props, 1e-10)
+    return float(props.Mass()), bool(BRepCheck_Analyzer(shape).IsValid())
