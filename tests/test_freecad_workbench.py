@@ -130,6 +130,19 @@ def test_allow_folds_status_is_never_ok(headless):
     assert case["Status"].startswith("NOT REGULAR: 1 elements fold") and not case["shape_null"]
 
 
+def test_thicken_feature_is_an_exact_solid(headless):
+    """Issue 11 item 3 in FreeCAD: the Thicken feature is a valid closed solid whose
+    volume (FreeCAD's) matches Steiner's formula, exported to STEP as one solid; a
+    thickness beyond a curvature radius is refused with the reason in Status."""
+    report, _ = headless
+    th = report["thicken"]
+    assert th["valid"] and th["shape_valid"] and th["shape_type"] == "Solid"
+    assert th["faces"] == th["Faces"] == 2 * report["from_file"]["faces"] + 30  # + walls
+    assert th["VolumeError"] <= 1e-9 and th["free_edges"] == 0
+    assert th["step_solids"] == 1 and th["step_volume_error"] <= 1e-9
+    assert not th["bad_valid"] and "self-intersects" in th["bad_status"]
+
+
 def test_workbench_found_through_mod_folder(headless):
     report, _ = headless
     # loaded by FreeCAD from Mod/LNSurf (a symlink), lnsurf_cad from this checkout
@@ -201,7 +214,7 @@ def test_offsets(headless):
         assert item["faces"] == report["from_file"]["faces"]  # one face per sub-patch
         assert item["distance_error"] <= 1e-9 and item["distance_points"] >= 50
         assert item["SelfIntersections"] == 0 and item["ForwardError"] <= 1e-12
-        assert item["degenerated_edges"] > 0
+        assert item["degenerated_edges"] == 0  # one trimmed face per sub-patch: none collapsed
     assert off["Offset05"]["g1_angle_shape"] <= 1e-8
     assert off["changed_valid"] and off["changed_distance_error"] <= 1e-9
 
@@ -220,7 +233,7 @@ def test_save_reopen_recompute(headless):
     assert info["faces_restored"] == info["faces_before"] == info["faces_after_recompute"]
     assert all(info["valid_after_recompute"].values())
     assert all(info["offsets_alone_valid"].values())
-    assert set(info["proxies"].values()) <= {"LNSurface", "LNOffset"}
+    assert set(info["proxies"].values()) <= {"LNSurface", "LNOffset", "LNThicken"}
     assert max(report["proxy_state_lengths"]) <= 200  # small dicts, no arrays
 
 
@@ -286,18 +299,24 @@ def test_gui(tmp_path):
         shutil.copy(report_view, _artifacts() / "freecad_gui_report_view.txt")
     assert report["errors"] == []
     assert "Traceback" not in log and not report["report_has_traceback"]
-    commands = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_ExportSTEP"]
+    commands = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_Thicken", "LNSurf_ExportSTEP"]
     assert report["toolbar_items"] == commands
     z = report["stpz_import"]  # gzip STEP written by the core, opened by FreeCAD's stepZ
     assert z["gzip"] and z["valid"] and z["faces"] == z["expected_faces"] > 0, z
-    assert len(report["qt_toolbar_actions"]) == 3 and report["qt_toolbar_visible"]
-    assert len(report["menu_actions"]) == 3
+    assert len(report["qt_toolbar_actions"]) == 4 and report["qt_toolbar_visible"]
+    assert len(report["menu_actions"]) == 4
     assert all(report["icons_exist"].values()) and all(report["tooltips"].values())
     assert not any(report["commands_without_document"].values())
-    assert report["no_selection"] == dict(zip(commands, [True, False, False], strict=True))
-    assert report["mesh_selected"] == dict(zip(commands, [True, False, False], strict=True))
-    assert report["surface_selected"] == dict(zip(commands, [True, True, True], strict=True))
+    off = [True, False, False, False]
+    assert report["no_selection"] == dict(zip(commands, off, strict=True))
+    assert report["mesh_selected"] == dict(zip(commands, off, strict=True))
+    assert report["surface_selected"] == dict(zip(commands, [True] * 4, strict=True))
     assert report["interpolate_made"][0][1] and report["offset_made"][0][1]
+    # Thicken (issue 11 item 3): a valid solid at the default thickness, exact volume
+    (_name, valid, kind, faces, thickness, vol_err, _status), = report["thicken_made"]
+    assert valid and kind == "Solid" and thickness == 1.0 and vol_err <= 1e-9
+    thick_shot = Path(report["thicken_screenshot"])
+    assert thick_shot.exists() and thick_shot.stat().st_size > 10000
     assert report["offset_made"][0][3] == 1.0  # created at once with the default distance
     assert len(report["export"]["names"]) == 2
     assert len(report["report_lines_with_broken"]) == 1
@@ -309,6 +328,7 @@ def test_gui(tmp_path):
         window = shot.with_name(shot.stem + "_window.png")
         if window.exists():
             shutil.copy(window, REPO / "workbench" / "docs" / "screenshot_window.png")
+        shutil.copy(thick_shot, REPO / "docs" / "thicken_octant.png")
 
 
 def test_freecad_reads_a_converted_part(tmp_path):

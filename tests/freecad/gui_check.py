@@ -17,7 +17,7 @@ import FreeCAD  # noqa: E402
 import FreeCADGui as Gui  # noqa: E402
 
 TMP = os.environ.get("LNSURF_TMP", "/tmp")
-COMMANDS = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_ExportSTEP"]
+COMMANDS = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_Thicken", "LNSurf_ExportSTEP"]
 
 
 def active(name: str) -> bool:
@@ -73,7 +73,7 @@ def main(R):
     R["qt_toolbar_visible"] = bool(bars and bars[0].isVisible())
     menus = [m for m in mw.menuBar().actions() if m.text().replace("&", "") == "LN Surfaces"]
     R["menu_actions"] = [a.text() for a in menus[0].menu().actions()] if menus else None
-    if not bars or len(R.data["qt_toolbar_actions"]) != 3 or not menus:
+    if not bars or len(R.data["qt_toolbar_actions"]) != len(COMMANDS) or not menus:
         R.fail("Qt toolbar or menu missing")
     R["tooltips"] = {n: Gui.Command.get(n).getInfo().get("toolTip", "")[:60] for n in COMMANDS}
     R["icons_exist"] = {n: os.path.isfile(Gui.Command.get(n).getInfo().get("pixmap", ""))
@@ -151,6 +151,18 @@ def main(R):
     if len(R.data["export"]["names"]) != 2:
         R.fail(f"export names {R.data['export']}")
 
+    R.step("thicken")
+    select(base)
+    before = {o.Name for o in doc.Objects}
+    Gui.runCommand("LNSurf_Thicken")
+    made = new_objects(doc, before)
+    R["thicken_made"] = [(o.Name, o.isValid(), o.Shape.ShapeType, len(o.Shape.Faces),
+                          o.Thickness.Value, o.VolumeError, o.Status) for o in made]
+    if (len(made) != 1 or not made[0].isValid() or made[0].Shape.ShapeType != "Solid"
+            or made[0].VolumeError > 1e-9):
+        R.fail(f"Thicken command: {R.data['thicken_made']}")
+    thick = made[0]
+
     R.step("error")
     bad = os.path.join(TMP, "bad_gui.obj")
     with open(bad, "w") as fh:
@@ -174,6 +186,19 @@ def main(R):
     mw.resize(1280, 1024)  # the saved image keeps the view's aspect: close to 1280 x 1024
     Gui.updateGui()
     view = Gui.ActiveDocument.ActiveView
+    # the thickened part alone first (a picture for the README)
+    base.ViewObject.Visibility = offset.ViewObject.Visibility = False
+    thick.ViewObject.Visibility = True
+    view.viewIsometric()
+    view.fitAll()
+    Gui.updateGui()
+    thick_shot = os.environ.get("LNSURF_SCREENSHOT", os.path.join(TMP, "screenshot.png"))
+    thick_shot = thick_shot[:-4] + "_thicken.png"
+    view.saveImage(thick_shot, 1000, 800, "White")
+    R["thicken_screenshot"] = thick_shot
+    base.ViewObject.Visibility = offset.ViewObject.Visibility = True
+    thick.ViewObject.Visibility = False
+    Gui.updateGui()
     view.viewIsometric()
     Gui.updateGui()
     view.fitAll()

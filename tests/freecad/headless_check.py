@@ -84,6 +84,39 @@ def check_part_api(R, features, obj):
         R.fail(f"poles differ from the description: {worst_pole}, {worst_value}")
 
 
+def check_thicken(R, base):
+    """Issue 11 item 3: the Thicken feature gives a valid FreeCAD solid with the exact
+    volume (Steiner formula), exported to STEP as a solid; a thickness beyond a radius of
+    curvature is refused in one line."""
+    from freecad.lnsurf_workbench import export
+    from freecad.lnsurf_workbench.thicken import makeLNThicken
+
+    th = makeLNThicken(base, 0.5, name="Thick05")
+    shape = th.Shape
+    info = {"valid": th.isValid(), "shape_valid": shape.isValid(),
+            "shape_type": shape.ShapeType, "faces": len(shape.Faces), "Faces": th.Faces,
+            "Volume": th.Volume, "VolumeError": th.VolumeError, "Status": th.Status,
+            "free_edges": C.shared_edge_stats(shape).get(1, 0)}
+    path = os.path.join(TMP, "thick.step")
+    export.export_step([base, th], path)
+    back = Part.read(path)
+    info["step_solids"] = len(back.Solids)
+    info["step_volume_error"] = (abs(sum(s.Volume for s in back.Solids) - th.Volume)
+                                 / th.Volume) if back.Solids else None
+    bad = makeLNThicken(base, -20.0, name="ThickBad")
+    info["bad_valid"] = bad.isValid()
+    info["bad_status"] = bad.Status
+    R["thicken"] = info
+    if not (info["valid"] and info["shape_valid"] and info["shape_type"] == "Solid"
+            and th.VolumeError <= 1e-9 and info["free_edges"] == 0
+            and info["step_solids"] == 1 and info["step_volume_error"] <= 1e-9):
+        R.fail(f"thicken: {info}")
+    if bad.isValid() or "self-intersects" not in bad.Status:
+        R.fail(f"thicken beyond a radius: {info}")
+    base.Document.removeObject(bad.Name)
+    return th
+
+
 def check_offsets(R, features, base, v):
     info = {"available": OFFSET_AVAILABLE}
     R["offset"] = info
@@ -477,11 +510,14 @@ def main(R):
     check_placement(R, features, doc)
     R.step("check_offsets")
     offsets = check_offsets(R, features, from_file, v)
+    R.step("check_thicken")
+    thick = check_thicken(R, from_file)
     R.step("check_linnor")
     check_linnor(R, features, doc, obj_path, v)
     R.step("check_error")
     check_error(R, features, doc)
-    names = [from_file.Name, from_mesh.Name, from_sphere.Name] + [o.Name for o in offsets]
+    names = [from_file.Name, from_mesh.Name, from_sphere.Name, thick.Name] + [
+        o.Name for o in offsets]
     export_names = [from_file.Name] + ([o.Name for o in offsets] if OFFSET_AVAILABLE
                                        else [from_sphere.Name])
     R.step("check_save_reopen")

@@ -18,8 +18,9 @@ import FreeCADGui
 from lnsurf_cad.errors import LNSurfError
 
 from . import export, features, icon
+from .thicken import is_ln_thicken
 
-COMMANDS = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_ExportSTEP"]
+COMMANDS = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_Thicken", "LNSurf_ExportSTEP"]
 
 
 def _selection():
@@ -37,7 +38,8 @@ def _surfaces():
 def _exportables():
     return [
         o for o in _selection()
-        if (features.is_ln_surface(o) or features.is_ln_offset(o)) and export.exportable(o)
+        if (features.is_ln_surface(o) or features.is_ln_offset(o) or is_ln_thicken(o))
+        and export.exportable(o)
     ]
 
 
@@ -128,6 +130,28 @@ class OffsetCommand(_Command):
                 features.makeLNOffset(s, doc=doc, recompute=False)
 
 
+class ThickenCommand(_Command):
+    name = "LNSurf_Thicken"
+    pixmap = "LNSurf_Thicken.svg"
+    menu = "Thicken (exact solid)"
+    tooltip = (
+        "Exact thick solid of the selected LN surfaces: the surface, its exact offset at "
+        f"{features.DEFAULT_OFFSET:g} mm and side walls along the boundary; change "
+        "Thickness in the property view and recompute."
+    )
+
+    def IsActive(self):
+        return bool(_surfaces())
+
+    def Activated(self):
+        from .thicken import makeLNThicken
+
+        doc = FreeCAD.ActiveDocument
+        with _transaction(doc, "LN thicken"):
+            for s in _surfaces():
+                makeLNThicken(s, doc=doc, recompute=False)
+
+
 class ExportStepCommand(_Command):
     name = "LNSurf_ExportSTEP"
     pixmap = "LNSurf_ExportSTEP.svg"
@@ -158,7 +182,7 @@ class ExportStepCommand(_Command):
 
 
 def register() -> None:
-    for cls in (InterpolateCommand, OffsetCommand, ExportStepCommand):
+    for cls in (InterpolateCommand, OffsetCommand, ThickenCommand, ExportStepCommand):
         FreeCADGui.addCommand(cls.name, cls())
 
 

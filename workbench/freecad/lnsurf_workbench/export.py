@@ -79,6 +79,7 @@ def _descriptions(objs):
     """Shell descriptions of LN surface/offset features (the exact data), or None if any
     object is something else (then FreeCAD's own writer is used for all)."""
     from .features import is_ln_offset, is_ln_surface
+    from .thicken import is_ln_thicken
 
     out = []
     for obj in objs:
@@ -87,6 +88,9 @@ def _descriptions(objs):
         elif is_ln_offset(obj) and obj.Base is not None and is_ln_surface(obj.Base):
             off = obj.Base.Proxy.offset_family(obj.Base).at(float(obj.Distance.Value))
             out.append(off.to_shell_description(obj.Label))
+        elif is_ln_thicken(obj) and obj.Base is not None and is_ln_surface(obj.Base):
+            surface = obj.Base.Proxy.ln_surface(obj.Base)
+            out.append(surface.thicken(float(obj.Thickness.Value), name=obj.Label))
         else:
             return None
     return out

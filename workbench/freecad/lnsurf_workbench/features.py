@@ -97,8 +97,10 @@ def _fail(obj, message: str) -> None:
     """Report ``message`` (one line), clear the shape, mark ``obj`` invalid; raises."""
     message = " ".join(str(message).split())
     # the core's hint names the command-line option; here it is a property
-    message = message.replace("pass --allow-folds to write it flagged",
-                              "set AllowFolds to build it anyway")
+    for flag in ("pass --allow-folds to write them flagged",
+                 "pass --allow-folds to write it flagged"):
+        message = message.replace(flag, "set AllowFolds to build it anyway")
+    message = message.replace(" (details: --debug)", "")
     FreeCAD.Console.PrintError(f"{obj.Label}: {message}\n")
     obj.Shape = Part.Shape()
     if "Status" in obj.PropertiesList:
@@ -373,7 +375,7 @@ class LNOffset(_StateMixin):
                 "offset distance (positive along the surface normals)"):
             obj.Distance = DEFAULT_OFFSET
         _add(obj, "App::PropertyInteger", "Faces", "Measured",
-             "B-rep faces (rational degree (10, 10), 2 per sub-patch)", _MEASURED)
+             "B-rep faces (rational degree (10, 10), 1 per sub-patch)", _MEASURED)
         _add(obj, "App::PropertyFloat", "ForwardError", "Measured",
              "max |offset point - (x + d n)| at sample parameters / model size", _MEASURED)
         _add(obj, "App::PropertyInteger", "SelfIntersections", "Measured",
