@@ -19,7 +19,8 @@ from lnsurf_cad.cli import main
 HERE = os.path.dirname(os.path.abspath(__file__))
 REAL = os.path.join(os.path.dirname(HERE), "samples", "real")
 
-MESHES = ["fuze.obj", "bunny_ipc.ply", "featuretype.ply", "bunny.ply"]
+MESHES = ["fuze.obj", "bunny_ipc.ply", "featuretype.ply", "bunny.ply", "bunny_sliver_crop.obj",
+          "bunny_fold_crop.obj"]
 # (STEP part, relative deflection, angular deflection)
 TESSELLATIONS = [
     ("ec_turbine-A.stp", 0.01, 0.5),
@@ -30,7 +31,9 @@ TESSELLATIONS = [
 ]
 # known to leave folded elements (measured; the issue stays open for them)
 KNOWN_FOLDS = {
-    "bunny.ply": "raw scan: 13 elements stay folded next to fold-overs and crease caps",
+    "bunny.ply": "raw scan: 7 elements stay folded at crease caps (needles whose short edge "
+                 "is a detected crease, normals 60-90° apart)",
+    "bunny_fold_crop.obj": "one of bunny.ply's crease-cap folds, cut out",
 }
 
 
@@ -104,3 +107,19 @@ def test_real_input_gives_a_valid_g1_surface_and_offset(case, tmp_path, capsys):
     assert n_boundary <= n_free <= n_boundary + figs["inserted_vertices"], (n_free, n_boundary)
     off = figs["offsets"][0]
     assert 0.0 <= off["exact_area_share"] <= 1.0 and off["forward_error"] <= 1e-12
+
+
+def test_fold_over_sliver_of_a_scan_is_flipped_away(tmp_path, capsys):
+    """53 triangles of bunny.ply around a fold-over sliver (a face reversed against its
+    neighbours, 7 % of the median area): its reversed normal spoiled the estimated normals
+    of its corners (84° from five faces) and every element there folded.  One edge flip
+    before the normals are estimated removes it; the vertices are all kept."""
+    from lnsurf_cad.mesh import read_mesh
+
+    src = os.path.join(REAL, "bunny_sliver_crop.obj")
+    out = tmp_path / "o.step"
+    assert main(["interpolate", src, "-o", str(out)]) == 0
+    so = capsys.readouterr().out
+    assert "1 edge flipped to remove fold-over slivers" in so and "status      ok" in so
+    mesh = read_mesh(src)
+    assert mesh.n_vertices == 39 and mesh.n_faces == 53  # no vertex added or lost

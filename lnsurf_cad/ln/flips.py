@@ -110,3 +110,4 @@ def delaunay_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.n
         cn[g2] = nrm[:, None]
         total += len(c)
     return faces, cn, total
+

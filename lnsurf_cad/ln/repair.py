@@ -104,7 +104,12 @@ def _try_wedge_lengths(st, w, tris, out) -> bool:
     acceptable one in the order of ``_LENGTH_FACTORS`` wins, as in a serial search."""
     if not st.ln_ok[tris].all():
         return False
-    edge_ids = np.unique(st.face_edges[tris])
+    # only the edges with an end in wedge w change; the others keep their current curves
+    # (which may differ from the default cubic, e.g. corner-symmetric ends, and are shared
+    # with elements that are not re-solved here)
+    k = np.arange(3)
+    at_w = (st.wedge[tris][:, (k + 1) % 3] == w) | (st.wedge[tris][:, (k + 2) % 3] == w)
+    edge_ids = np.unique(st.face_edges[tris][at_w])
     was_bad = out.status[tris] >= FOLDED
     before_bad = int(was_bad.sum())
     old = st.scale[w]

@@ -150,6 +150,8 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
     _drop_faces(st)
     _sheets(st)
     _orient(st, estimated=mesh.normals_estimated)
+    if mesh.normals_estimated:
+        _flip_fold_overs(st)
     _creases(st, estimated=mesh.normals_estimated, crease_angle=crease_angle,
              smooth_angle=smooth_angle)
     if not mesh.normals_estimated:
@@ -404,6 +406,28 @@ def _orient(st: _Cleaning, estimated: bool) -> None:
                 st.quads = st.quads.copy()
                 st.quads[qflip] = st.quads[qflip][:, ::-1]
         st.notes.append(f"{_count(int(final.sum()), 'face')} re-oriented consistently")
+
+
+def _flip_fold_overs(st: _Cleaning) -> None:
+    """Meshes without normals: remove fold-over slivers by edge flips before the normals
+    are estimated (their reversed normals would spoil the estimate at their corners),
+    judging them against normals estimated without them (:mod:`.slivers`)."""
+    from .slivers import fold_over_faces, normals_without, sliver_flips
+
+    fold = fold_over_faces(st.vertices, st.faces)
+    if not fold.any():
+        return
+    n = normals_without(st.vertices, st.faces, fold)
+    faces, _cn, _, flips = sliver_flips(st.vertices, st.faces, n[st.faces], st.faces.copy())
+    if flips == 0:
+        return
+    changed = np.nonzero((faces != st.faces).any(axis=1))[0]
+    st.faces = faces
+    if st.face_quads is not None:  # a flipped face leaves its quad
+        st.face_quads = st.face_quads.copy()
+        st.face_quads[changed] = -1
+    st.notes.append(f"{_count(flips, 'edge')} flipped to remove fold-over slivers (faces "
+                    "reversed against their neighbours; the vertices are unchanged)")
 
 
 def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: float) -> None:
