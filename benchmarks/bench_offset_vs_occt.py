@@ -107,11 +107,22 @@ def run_occt(kind, base, d, size):
     if not ok or shape is None or shape.IsNull():
         return dict(ok=False, why="not done", s=sec)
     faces = _faces(shape)
-    if kind == "MakeThickSolid":  # the offset side: faces whose points are not on the base
-        faces = [f for f in faces if distance_error([f], base, 0.0, size, n=1) > 1e-9]
-    return dict(ok=True, s=sec, valid=BRepCheck_Analyzer(shape).IsValid(), faces=len(faces),
-                kinds=_kinds(faces), err=distance_error(faces, base, d, size) if faces else
-                float("nan"))
+    out = dict(ok=True, s=sec, valid=BRepCheck_Analyzer(shape).IsValid(), faces=len(faces),
+               kinds=_kinds(faces))
+    if kind == "MakeThickSolid":  # the offset side: its offset faces (not base, not walls)
+        from OCP.BRepAdaptor import BRepAdaptor_Surface
+        from OCP.GeomAbs import GeomAbs_OffsetSurface
+
+        faces = [f for f in faces if BRepAdaptor_Surface(f).GetType() == GeomAbs_OffsetSurface]
+        out["volume"] = _volume(shape)
+    out["err"] = distance_error(faces, base, d, size) if faces else float("nan")
+    return out
+
+
+def _volume(shape) -> float:
+    from lnsurf_cad.occ.measure import solid_volume
+
+    return solid_volume(shape)[0]
 
 
 def main() -> None:
@@ -139,23 +150,51 @@ def main() -> None:
                          ok=True, s=sec, valid=BRepCheck_Analyzer(ours).IsValid(),
                          faces=len(faces), kinds=_kinds(faces),
                          err=distance_error(faces, base, d, size)))
+        from lnsurf_cad.errors import ConstructionError
+        from lnsurf_cad.ln.thicken import steiner_volume
+
+        exact = None
+        t = time.perf_counter()
+        try:
+            solid = build_shell(surf.thicken(d))
+            sec = time.perf_counter() - t
+            faces = _faces(solid)
+            exact = steiner_volume(surf, d)
+            rows.append(dict(name=name, tri=surf.n_elements, method="lnsurf_cad thicken",
+                             ok=True, s=sec, valid=BRepCheck_Analyzer(solid).IsValid(),
+                             faces=len(faces), kinds=_kinds(faces), volume=_volume(solid),
+                             exact=exact, err=float("nan")))
+        except ConstructionError as exc:
+            rows.append(dict(name=name, tri=surf.n_elements, method="lnsurf_cad thicken",
+                             ok=False, why=f"refused: {str(exc)[:60]}",
+                             s=time.perf_counter() - t))
         for kind in ("MakeOffsetShape", "MakeThickSolid"):
             r = run_occt(kind, base, d, size)
+            if exact is not None and "volume" in r:
+                r["exact"] = exact
             rows.append(dict(name=name, tri=surf.n_elements, method=f"OCCT {kind}", **r))
         print(f"done {name}", file=sys.stderr)
     lines = [f"machine: {platform.machine()}, {os.cpu_count()} cores; offset at 1 % of the "
              "size of the LN base shell; distance error = max | dist(p, base) − |d| | / size "
-             "over 60 points inside the result's (offset-side) faces, by OCCT",
-             "", "| input | elements | method | result | s | valid | faces | surface types | "
-             "distance error × size |", "|---|---|---|---|---|---|---|---|---|"]
+             "over 60 points inside the result's (offset-side) faces, by OCCT; volume error = "
+             "| V − V_exact | / V_exact with V_exact from Steiner's formula on the exact LN "
+             "curvatures", "",
+             "| input | elements | method | result | s | valid | faces | surface types | "
+             "distance error × size | volume error |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if not r["ok"]:
             lines.append(f"| {r['name']} | {r['tri']} | {r['method']} | failed ({r['why']}) | "
-                         f"{r['s']:.2f} | – | – | – | – |")
+                         f"{r['s']:.2f} | – | – | – | – | – |")
             continue
+        err = "–" if not np.isfinite(r["err"]) else f"{r['err']:.1e}"
+        vol = "–"
+        if r.get("exact") and "volume" in r:
+            v, ve = r["volume"], r["exact"]
+            vol = (f"{abs(v - ve) / ve:.1e}" if v > 0 else
+                   f"inside out (V = {v:.6g}); |V|: {abs(abs(v) - ve) / ve:.1e}")
         lines.append(f"| {r['name']} | {r['tri']} | {r['method']} | done | {r['s']:.2f} | "
                      f"{'yes' if r['valid'] else 'NO'} | {r['faces']} | {r['kinds']} | "
-                     f"{r['err']:.1e} |")
+                     f"{err} | {vol} |")
     text = "\n".join(lines)
     print(text)
     if args.out:
