@@ -130,6 +130,17 @@ def test_allow_folds_status_is_never_ok(headless):
     assert case["Status"].startswith("NOT REGULAR: 1 elements fold") and not case["shape_null"]
 
 
+def test_offset_label_follows_its_distance(headless):
+    """Issue 13 item 10: an offset's Label (its STEP body name) says its distance, and
+    follows a changed Distance, until the user renames it."""
+    report, _ = headless
+    off = report["offset"]
+    assert off["labels"] == ["Offset 0.5 mm", "Offset -0.25 mm"]
+    assert off["labels_after"] == ["Offset 0.75 mm", "My tool"]
+    assert report["thicken"]["Status"].startswith("ok") and report["thicken_label"] == \
+        "Thicken 0.5 mm"
+
+
 def test_thicken_feature_is_an_exact_solid(headless):
     """Issue 11 item 3 in FreeCAD: the Thicken feature is a valid closed solid whose
     volume (FreeCAD's) matches Steiner's formula, exported to STEP as one solid; a

@@ -107,6 +107,7 @@ def check_thicken(R, base):
     info["bad_valid"] = bad.isValid()
     info["bad_status"] = bad.Status
     R["thicken"] = info
+    R["thicken_label"] = th.Label
     if not (info["valid"] and info["shape_valid"] and info["shape_type"] == "Solid"
             and th.VolumeError <= 1e-9 and info["free_edges"] == 0
             and info["step_solids"] == 1 and info["step_volume_error"] <= 1e-9):
@@ -150,9 +151,14 @@ def check_offsets(R, features, base, v):
             R.fail(f"{key}: offset distance error {item['distance_error']:.3g}")
         if item.get("g1_angle_shape", 0) > 1e-8:
             R.fail(f"{key}: offset G1 angle {item['g1_angle_shape']:.3g}")
+    # issue 13 item 10: the Label follows the Distance until the user renames it
+    info["labels"] = [off.Label, off2.Label]
+    off2.Label = "My tool"
+    off2.Distance = -0.3
     # change the distance and recompute: rebuilt exactly
     off.Distance = 0.75
     off.Document.recompute()
+    info["labels_after"] = [off.Label, off2.Label]
     info["changed_distance_error"] = C.offset_distance_error(off.Shape, base.Shape, 0.75)[0]
     info["changed_valid"] = off.isValid() and off.Shape.isValid()
     if info["changed_distance_error"] > 1e-9 or not info["changed_valid"]:
@@ -167,6 +173,9 @@ def check_error(R, features, doc):
         fh.write("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvn 0 0 1\nvn 0 0 1\nf 1//1 2//2 9//3\n")
     FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_BEGIN\n")
     obj = features.makeLNSurface(source_file=bad, doc=doc, name="Bad")
+    for _ in range(2):  # issue 13 item 10: a failed feature does not repeat its error
+        obj.touch()
+        doc.recompute()
     FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_END\n")
     R["error_case"] = {"state": list(obj.State), "valid": obj.isValid(),
                        "shape_null": obj.Shape.isNull(), "Status": obj.Status,

@@ -101,7 +101,11 @@ def _fail(obj, message: str) -> None:
                  "pass --allow-folds to write it flagged"):
         message = message.replace(flag, "set AllowFolds to build it anyway")
     message = message.replace(" (details: --debug)", "")
-    FreeCAD.Console.PrintError(f"{obj.Label}: {message}\n")
+    proxy = getattr(obj, "Proxy", None)
+    if getattr(proxy, "_reported", None) != message:  # once, not at every later recompute
+        FreeCAD.Console.PrintError(f"{obj.Label}: {message}\n")
+        if proxy is not None:
+            proxy._reported = message
     obj.Shape = Part.Shape()
     if "Status" in obj.PropertiesList:
         obj.Status = f"error: {message}"
@@ -117,6 +121,24 @@ def _add(obj, kind: str, name: str, group: str, doc: str, attr: int = 0) -> bool
         return False
     obj.addProperty(kind, name, group, doc, attr)
     return True
+
+
+def _succeeded(obj) -> None:
+    """A feature built: its next error is reported again (see :func:`_fail`)."""
+    if getattr(obj, "Proxy", None) is not None:
+        obj.Proxy._reported = None
+
+
+def follow_label(obj, word: str, value: float) -> None:
+    """Label ``"<word> <value> mm"`` while the user has not renamed the feature (its
+    Label is its Name or such an automatic label), so that e.g. an offset's Label, and its
+    body name in STEP, follow its Distance."""
+    import re
+
+    if obj.Label == obj.Name or re.fullmatch(rf"{word} -?[0-9.e+-]+ mm", obj.Label):
+        text = f"{word} {value:g} mm"
+        if obj.Label != text:
+            obj.Label = text
 
 
 def _set_read_only(obj, names) -> None:
@@ -354,6 +376,7 @@ class LNSurface(_StateMixin):
         head = (f"NOT REGULAR: {irregular} elements fold or are undecided (AllowFolds; "
                 "their faces are named in the exported STEP)" if irregular else "ok")
         obj.Status = "; ".join([head] + notes)
+        _succeeded(obj)
 
 
 # --------------------------------------------------------------------------- offset
@@ -393,6 +416,7 @@ class LNOffset(_StateMixin):
         if base is None or not is_ln_surface(base):
             _fail(obj, "Base must be an LN surface feature")
         distance = float(obj.Distance.Value)
+        follow_label(obj, "Offset", distance)
         error = None
         try:
             offset = base.Proxy.offset_family(base).at(distance)
@@ -419,6 +443,7 @@ class LNOffset(_StateMixin):
             status.append(note)
             FreeCAD.Console.PrintWarning(f"{obj.Label}: {note}\n")
         obj.Status = "; ".join(status)
+        _succeeded(obj)
 
 
 # --------------------------------------------------------------------------- view providers

@@ -21,6 +21,8 @@ from .features import (
     _fail,
     _set_read_only,
     _StateMixin,
+    _succeeded,
+    follow_label,
     is_ln_surface,
 )
 
@@ -58,6 +60,7 @@ class LNThicken(_StateMixin):
         if base is None or not is_ln_surface(base):
             _fail(obj, "Base must be an LN surface feature")
         thickness = float(obj.Thickness.Value)
+        follow_label(obj, "Thicken", thickness)
         error = None
         try:
             from lnsurf_cad.ln.thicken import steiner_volume
@@ -76,6 +79,7 @@ class LNThicken(_StateMixin):
         obj.VolumeError = abs(shape.Volume - volume) / volume
         obj.Status = (f"ok; exact thick solid of {thickness:g} mm ({shape.ShapeType}, "
                       f"volume {volume:.6g} mm³)")
+        _succeeded(obj)
 
 
 def is_ln_thicken(obj) -> bool:
