@@ -28,6 +28,7 @@ TESSELLATIONS = [
     ("ec_soapbox-A.stp", 0.01, 0.5),
     ("featuretype.STEP", 0.01, 0.5),
     ("featuretype.STEP", 0.002, 0.3),
+    ("bug28366_fuselage.stp", 0.002, 0.3),  # folded twice before the crack fix of 2026-12-17
 ]
 # known to leave folded elements (measured; the issue stays open for them)
 KNOWN_FOLDS = {
