@@ -271,7 +271,8 @@ def _interpolate(args) -> int:
         if args.step_writer == "native":
             from .step_writer import write_step_native
 
-            write_step_native(bodies, args.output, schema=args.schema, digits=args.digits)
+            write_step_native(bodies, args.output, schema=args.schema, digits=args.digits,
+                              progress=lambda f: prog("STEP", 0.85 + 0.14 * f))
         else:
             write_step(shapes, args.output, schema=args.schema)
         times["step"] = time.perf_counter() - t

@@ -284,27 +284,36 @@ class _Out:
     """The output file, with text chunks rendered by worker threads (numpy releases the
     GIL) and written in order while the next ones are being built."""
 
-    def __init__(self, f, workers: int) -> None:
+    def __init__(self, f, workers: int, progress=None, expected: float = 0.0) -> None:
         self.f = f
         self.pool = ThreadPoolExecutor(workers) if workers > 1 else None
         self.depth = 2 * workers
         self.pending: deque[Future] = deque()
+        self.progress = progress  # callable(fraction) or None
+        self.expected = max(float(expected), 1.0)  # estimated bytes of the whole file
+        self.written = 0
+
+    def _put(self, data: bytes) -> None:
+        self.f.write(data)
+        if self.progress is not None:
+            self.written += len(data)
+            self.progress(min(0.99, self.written / self.expected))
 
     def write(self, data: bytes) -> None:
         self.flush()
-        self.f.write(data)
+        self._put(data)
 
     def submit(self, build: Callable[[int, int], list[np.ndarray]], lo: int, hi: int) -> None:
         if self.pool is None:
-            self.f.write(_render(build(lo, hi)))
+            self._put(_render(build(lo, hi)))
             return
         while len(self.pending) >= self.depth:
-            self.f.write(self.pending.popleft().result())
+            self._put(self.pending.popleft().result())
         self.pending.append(self.pool.submit(lambda: _render(build(lo, hi))))
 
     def flush(self) -> None:
         while self.pending:
-            self.f.write(self.pending.popleft().result())
+            self._put(self.pending.popleft().result())
 
     def shutdown(self) -> None:
         """Stop the workers (dropping unwritten chunks after a failure)."""
@@ -313,6 +322,16 @@ class _Out:
         self.pending.clear()
         if self.pool is not None:
             self.pool.shutdown(wait=True)
+
+
+def _expected_bytes(descriptions, digits: int) -> float:
+    """A rough size of the file, for progress: about 1.6 × the bytes of its points."""
+    points = 0
+    for d in descriptions:
+        points += len(d.vertices) + d.edge_poles.shape[0] * d.edge_poles.shape[1]
+        points += sum(b.poles.shape[0] * b.poles.shape[1] * b.poles.shape[2]
+                      for b in d.blocks)
+    return 1.6 * points * (30 + 3 * (digits + 5))
 
 
 def _emit(f: _Out, n: int, build: Callable[[int, int], list[np.ndarray]]) -> None:
@@ -829,6 +848,7 @@ def write_step_native(
     threads: int | None = None,
     extra_faces: Mapping[str, StepFaces] | None = None,
     digits: int = 17,
+    progress: Callable[[float], None] | None = None,
 ) -> None:
     """Write shell descriptions as named bodies into one STEP file (millimetres), atomically.
 
@@ -849,6 +869,8 @@ def write_step_native(
         digits: significant digits of every REAL (17: every double reads back exactly;
             fewer make the file smaller and move each number by half a unit of its last
             digit, see :func:`description_rounding_error`).
+        progress: optional callable(fraction) called as the text is written (fraction of
+            an estimate of the file's size, at most 0.99), and with 1.0 at the end.
 
     Raises:
         InputError: bad descriptions, schema, digits or output folder.
@@ -893,7 +915,7 @@ def write_step_native(
     compressed = os.fspath(path).lower().endswith(COMPRESSED_SUFFIXES)
     with _WRITE_LOCK, _digits_set(digits), atomic_output(path, suffix=".step") as tmp, \
             _open_out(tmp, compressed) as raw:
-        f = _Out(raw, workers)
+        f = _Out(raw, workers, progress, _expected_bytes(descriptions, digits))
         try:
             f.write(header.encode("ascii"))
             ids = _Ids(8)
@@ -906,6 +928,8 @@ def write_step_native(
             f.write(b"ENDSEC;\nEND-ISO-10303-21;\n")
         finally:
             f.shutdown()
+    if progress is not None:
+        progress(1.0)
 
 
 @contextlib.contextmanager

@@ -528,3 +528,20 @@ def test_cli_strict_refuses_kept_faces(cli, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "--strict" in err and "face 0" in err
     assert not out.exists()
+
+
+def test_convert_progress_and_face_index(capsys):
+    """Issue 13 item 13: convert_shape/convert_face report progress (a callable, or a tqdm
+    bar with progress=True) instead of running silently, and convert_face names the
+    face's own number."""
+    from lnsurf_cad.convert import convert_face, convert_shape
+
+    f = S.torus_patch_face(tube=(-40, 40), sweep=60)
+    stages = []
+    res = convert_face(f, 5e-3, index=7, progress=lambda s, x: stages.append((s, x)))
+    assert res.faces[0].index == 7 and res.faces[0].name.startswith("face 7")
+    assert len(stages) >= 3 and all(0.0 <= x <= 1.0 for _, x in stages)
+    res = convert_shape(f, 5e-3, progress=True)
+    assert res.faces[0].converted
+    err = capsys.readouterr().err  # tqdm writes to stderr (the bar is cleared at the end)
+    assert "%" in err

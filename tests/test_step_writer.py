@@ -396,3 +396,18 @@ def test_cli_digits_and_stpz(tmp_path, capsys):
                  "occt", "-q"]) == 0
     assert (tmp_path / "w.stpZ").read_bytes()[:2] == b"\x1f\x8b"
     assert [n for n, _ in read_step(tmp_path / "w.stpZ")] == ["base"]
+
+
+def test_native_writer_reports_progress(tmp_path):
+    """Issue 13 item 13: the STEP stage moved from 85 % only at its end; the writer now
+    reports the fraction written (of its size estimate) as it goes, then 1.0."""
+    import lnsurf_cad
+    from lnsurf_cad.mesh import read_mesh
+    from lnsurf_cad.step_writer import write_step_native
+
+    s = lnsurf_cad.interpolate(read_mesh(str(REPO / "samples" / "ellipsoid_octant.obj")))
+    seen = []
+    write_step_native([s.to_shell_description(), s.offset(1.0).to_shell_description()],
+                      tmp_path / "p.step", progress=seen.append)
+    assert len(seen) >= 10 and seen[-1] == 1.0 and seen == sorted(seen)
+    assert 0.5 <= seen[-2] <= 0.99  # the estimate is within a factor of two of the size

@@ -56,15 +56,51 @@ def _as_source(obj, faces=None, label=""):
     return OccShape(obj, faces, label)
 
 
-def convert_face(face, tol: float, **options) -> ConversionResult:
+def _renumbered(src, index: int):
+    """The single-face source with its face numbered ``index`` (as in its file)."""
+    for f in getattr(src, "faces", [src]):
+        old = f.index
+        f.index = index
+        if isinstance(getattr(f, "name", None), str) and f.name.startswith(f"face {old}"):
+            f.name = f"face {index}" + f.name[len(f"face {old}"):]
+    return src
+
+
+def _progress_option(options: dict) -> None:
+    """``progress=True``: a tqdm bar on stderr (tqdm is a dependency); a callable(stage,
+    fraction) is passed on; None/False: silent."""
+    p = options.get("progress")
+    if p is True:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=100, file=sys.stderr, leave=False,
+                   bar_format="{desc:<22} {bar} {percentage:3.0f}% {elapsed}")
+
+        def report(stage: str, fraction: float) -> None:
+            bar.set_description_str(stage, refresh=False)
+            bar.update(max(0, int(100 * fraction) - bar.n))
+            if fraction >= 1.0:
+                bar.close()
+
+        options["progress"] = report
+    elif p is False:
+        options["progress"] = None
+
+
+def convert_face(face, tol: float, index: int | None = None, **options) -> ConversionResult:
     """Convert one face to an LN spline surface within ``tol``.
 
     Args:
         face: a ``cadquery.Face``, ``build123d.Face``, OCP ``TopoDS_Face`` (or a shape with
             one face), or a :class:`FaceSource`.
         tol: maximum deviation in model units (both directions).
+        index: the face's number in its file or shape, used in the result and in messages
+            (default 0).
         **options: see :func:`lnsurf_cad.convert.pipeline.convert` (``angle_tol``,
-            ``max_elements``, ``target_elements``, ...).
+            ``max_elements``, ``target_elements``, ...); ``progress=True`` shows a tqdm
+            bar, a callable(stage, fraction) receives the stages.
 
     Returns:
         :class:`ConversionResult` with the LN surface and the measured figures.
@@ -74,12 +110,15 @@ def convert_face(face, tol: float, **options) -> ConversionResult:
             within the tolerance at the element limit, or no exact offset); the one-line
             message says why, e.g. that a ruled or developable face is parabolic.
     """
+    _progress_option(options)
     if not isinstance(face, FaceSource):
         from ..occ.sampling import OccShape, to_topods_face
 
         src = OccShape(to_topods_face(face), label="face")
     else:
         src = _as_source(face)
+    if index is not None:
+        src = _renumbered(src, int(index))
     res = convert(src, tol, **options)
     rep = res.faces[0]
     if not rep.converted:
@@ -92,6 +131,8 @@ def convert_shape(shape, tol: float, faces=None, **options) -> ConversionResult:
     faces that cannot be converted are reported and kept (never raises for them).
 
     ``shape`` may be an OCCT shape (cadquery/build123d objects too), a list of OCCT faces,
-    or a :class:`ShapeSource`.
+    or a :class:`ShapeSource`.  ``progress=True`` shows a tqdm bar on stderr (the call can
+    take minutes on real parts); a callable(stage, fraction) receives the stages.
     """
+    _progress_option(options)
     return convert(_as_source(shape, faces), tol, **options)

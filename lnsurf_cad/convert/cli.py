@@ -225,7 +225,7 @@ def _run(args, src, label, out, times, prog) -> int:
         extra = {name: step_faces(shapes) for name, shapes in kept_shapes.items()
                  if any(s is not None for s in shapes)}
         write_step_native(descs, out, schema=args.schema, extra_faces=extra,
-                          digits=args.digits)
+                          digits=args.digits, progress=lambda f: prog("STEP", 0.9 + 0.09 * f))
     else:
         bodies = []
         for desc in descs:
