@@ -326,6 +326,9 @@ def test_gui(tmp_path):
     # Thicken (issue 11 item 3): a valid solid at the default thickness, exact volume
     (_name, valid, kind, faces, thickness, vol_err, _status), = report["thicken_made"]
     assert valid and kind == "Solid" and thickness == 1.0 and vol_err <= 1e-9
+    assert report["thicken_view_fitted"]  # issue 13 item 10: a new feature is framed
+    assert report["broken_selected"] == dict(zip(commands, [True, False, False, False],
+                                                 strict=True))  # nothing to offset
     thick_shot = Path(report["thicken_screenshot"])
     assert thick_shot.exists() and thick_shot.stat().st_size > 10000
     assert report["offset_made"][0][3] == 1.0  # created at once with the default distance

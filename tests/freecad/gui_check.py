@@ -154,7 +154,17 @@ def main(R):
     R.step("thicken")
     select(base)
     before = {o.Name for o in doc.Objects}
+    view = Gui.ActiveDocument.ActiveView
+    view.viewIsometric()
+    view.fitAll()
+    for _ in range(4):  # zoomed in: not framed any more
+        view.zoomIn()
+    Gui.updateGui()
+    camera_before = view.getCamera()
     Gui.runCommand("LNSurf_Thicken")
+    Gui.updateGui()
+    # issue 13 item 10: the new (larger) feature is framed in the view
+    R["thicken_view_fitted"] = view.getCamera() != camera_before
     made = new_objects(doc, before)
     R["thicken_made"] = [(o.Name, o.isValid(), o.Shape.ShapeType, len(o.Shape.Faces),
                           o.Thickness.Value, o.VolumeError, o.Status) for o in made]
@@ -176,6 +186,9 @@ def main(R):
     R["report_has_traceback"] = "Traceback" in text
     if broken.isValid() or len(R.data["report_lines_with_broken"]) != 1:
         R.fail(f"error feature / report: {R.data['error_feature']}")
+    # issue 13 item 10: Offset and Thicken are greyed out on an invalid surface
+    select(broken)
+    R["broken_selected"] = states()
     doc.removeObject(broken.Name)
 
     R.step("screenshot")

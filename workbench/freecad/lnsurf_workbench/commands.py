@@ -32,7 +32,21 @@ def _meshes():
 
 
 def _surfaces():
-    return [o for o in _selection() if features.is_ln_surface(o)]
+    """Selected LN surfaces that can be offset or thickened: built (valid, with a shape);
+    an invalid one greys the commands out (issue 13 item 10)."""
+    return [o for o in _selection() if features.is_ln_surface(o) and o.isValid()
+            and not o.Shape.isNull()]
+
+
+def _fit_view() -> None:
+    """Frame the view on the document after a feature was made."""
+    try:
+        FreeCADGui.updateGui()  # the new shapes are displayed first, then framed
+        view = FreeCADGui.ActiveDocument.ActiveView
+        if hasattr(view, "fitAll"):
+            view.fitAll()
+    except Exception:  # noqa: BLE001 - no 3D view (e.g. a non-3D window is active)
+        pass
 
 
 def _exportables():
@@ -108,6 +122,7 @@ class InterpolateCommand(_Command):
                 features.makeLNSurface(mesh=m, doc=doc, recompute=False)
             for p in files:
                 features.makeLNSurface(source_file=p, doc=doc, recompute=False)
+        _fit_view()
 
 
 class OffsetCommand(_Command):
@@ -128,6 +143,7 @@ class OffsetCommand(_Command):
         with _transaction(doc, "LN offset"):
             for s in _surfaces():
                 features.makeLNOffset(s, doc=doc, recompute=False)
+        _fit_view()
 
 
 class ThickenCommand(_Command):
@@ -150,6 +166,7 @@ class ThickenCommand(_Command):
         with _transaction(doc, "LN thicken"):
             for s in _surfaces():
                 makeLNThicken(s, doc=doc, recompute=False)
+        _fit_view()
 
 
 class ExportStepCommand(_Command):
