@@ -106,3 +106,17 @@ def mesh(V, F, N, motion=None) -> Mesh:
         V = s * V @ R.T + t
         N = N @ R.T
     return validate_mesh(Mesh.from_arrays(V, F, N))
+
+
+def without_normals(src: str, out) -> str:
+    """Write the mesh file ``src`` to ``out`` (an OBJ path) with only its v/f lines (no
+    normals: they are estimated when it is read).  Returns ``out`` as a string."""
+    from pathlib import Path
+
+    from lnsurf_cad.mesh import read_mesh
+
+    m = read_mesh(src)
+    Path(out).write_text(
+        "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in m.vertices)
+        + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces))
+    return str(out)

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from shapes import ellipsoid_patch
+from shapes import ellipsoid_patch, without_normals
 
 from lnsurf_cad.cli import main
 from lnsurf_cad.mesh import Mesh, write_obj
@@ -270,13 +270,8 @@ def test_help_texts_state_each_default_once(command, capsys):
 
 def _bare_fuze(tmp_path):
     """samples/real/fuze.obj with only its v/f lines (no normals)."""
-    from lnsurf_cad.mesh import read_mesh
-
-    m = read_mesh(os.path.join(SAMPLES, "real", "fuze.obj"))
-    bare = tmp_path / "fuze_bare.obj"
-    bare.write_text("".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in m.vertices)
-                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces))
-    return bare
+    return without_normals(os.path.join(SAMPLES, "real", "fuze.obj"),
+                           tmp_path / "fuze_bare.obj")
 
 
 def test_folded_elements_written_with_allow_folds_are_flagged_and_named(tmp_path, capsys):

@@ -7,7 +7,15 @@ import os
 
 import numpy as np
 import pytest
-from shapes import ellipsoid_patch, icosphere, mesh, random_similarity, saddle_patch, torus_patch
+from shapes import (
+    ellipsoid_patch,
+    icosphere,
+    mesh,
+    random_similarity,
+    saddle_patch,
+    torus_patch,
+    without_normals,
+)
 
 import lnsurf_cad
 from lnsurf_cad.checks import _bezier_surface_eval, shell_edge_gap
@@ -101,11 +109,8 @@ def test_thick_solid_refusals(tmp_path):
     with pytest.raises(ConstructionError, match="closed"):
         lnsurf_cad.interpolate(mesh(V, F, N)).thicken(0.2)
     # fuze.obj without its normals: edges above the crease angle become creases
-    m = lnsurf_cad.read_mesh(os.path.join(SAMPLES, "real", "fuze.obj"))
-    bare = tmp_path / "fuze_bare.obj"
-    bare.write_text("".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in m.vertices)
-                    + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces))
-    fuze = lnsurf_cad.interpolate(lnsurf_cad.read_mesh(str(bare)))
+    bare = without_normals(os.path.join(SAMPLES, "real", "fuze.obj"), tmp_path / "bare.obj")
+    fuze = lnsurf_cad.interpolate(lnsurf_cad.read_mesh(bare))
     assert np.asarray(fuze.crease_edges).any()
     with pytest.raises(ConstructionError, match="crease"):
         fuze.thicken(0.001)

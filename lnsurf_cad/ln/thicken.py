@@ -34,12 +34,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..bernstein import elevate_curve
 from ..errors import ConstructionError
 from ..faces import BSplineLayout, FaceBlock, PlanarFace, ShellDescription, compact
 from .offset import DEG
-
-_TRI2_EDGE = [0, 1, 3]  # degree-2 triangular indices 200, 110, 020 (the side w = 0)
+from .offset_shell import _TRI2_EDGE, _edge_coeff_index, _elevate_to, _unit_rows
 
 
 def thick_solid_description(surface, distance: float, name: str | None = None
@@ -51,7 +49,6 @@ def thick_solid_description(surface, distance: float, name: str | None = None
         ConstructionError: closed surface, creases, or a self-intersecting offset.
     """
     from .offset import offset_family
-    from .offset_shell import _edge_coeff_index, _unit_rows
 
     d = float(distance)
     if not np.isfinite(d) or d == 0:
@@ -132,7 +129,8 @@ def thick_solid_description(surface, distance: float, name: str | None = None
     nEo = len(offd.edge_vertices)
     o_weights = offd.edge_weights if offd.edge_weights is not None else np.ones(
         offd.edge_poles.shape[:2])
-    edge_poles = np.concatenate([b_poles, _elevate_to(offd.edge_poles, DEG), r_poles])
+    o_poles = _elevate_to(offd.edge_poles, DEG)
+    edge_poles = np.concatenate([b_poles, o_poles, r_poles])
     edge_weights = np.concatenate([b_weights, o_weights, np.ones(r_poles.shape[:2])])
     edge_vertices = np.concatenate([
         base.edge_vertices, offd.edge_vertices + nVb,
@@ -150,8 +148,8 @@ def thick_solid_description(surface, distance: float, name: str | None = None
     blocks += [_reversed(b) if flip_off else b for b in
                (_shift(b, nEb) for b in offd.blocks)]
     lf = _base_loop_forward(base, base.boundary_edges)
-    blocks.append(_walls(base, offd, base.boundary_edges, e_off, nEb, lf, d, ev_b,
-                         ruling_of, first_ruling, b_poles, b_weights, o_weights))
+    blocks.append(_walls(base.boundary_edges, e_off, nEb, lf, d, ev_b, ruling_of,
+                         first_ruling, b_poles, b_weights, o_poles, o_weights))
     planar = [(_reversed_planar(pf) if flip_base else pf) for pf in base.planar_faces]
     planar += [(_reversed_planar(pf) if flip_off else pf) for pf in
                (_shift_planar(pf, nEb) for pf in offd.planar_faces)]
@@ -175,12 +173,6 @@ def thick_solid_description(surface, distance: float, name: str | None = None
 
 
 # ------------------------------------------------------------------------------ helpers
-
-
-def _elevate_to(poles, degree):
-    while poles.shape[-2] - 1 < degree:
-        poles = elevate_curve(poles)
-    return poles
 
 
 def _index_of(points: np.ndarray, query: np.ndarray) -> np.ndarray:
@@ -287,15 +279,15 @@ def _tolerances(offd, nEb, n_rulings):
     return np.concatenate([np.zeros(nEb), offd.edge_tolerance, np.zeros(n_rulings)])
 
 
-def _walls(base, offd, e_base, e_off, nEb, lf, d, ev_b, ruling_of, first_ruling,
-           b_poles, b_weights, o_weights) -> FaceBlock:
+def _walls(e_base, e_off, nEb, lf, d, ev_b, ruling_of, first_ruling, b_poles, b_weights,
+           o_poles, o_weights) -> FaceBlock:
     """One (10, 1) face per boundary edge: row 0 the base curve, row 1 the offset curve
     (their own weights), u along the base face's loop for d > 0 (against it for d < 0) so
     that x_u × x_v points out of the solid."""
     n = len(e_base)
     along = lf == (d > 0)  # u runs along the edge's own direction
     bottom_p, bottom_w = b_poles[e_base].copy(), b_weights[e_base].copy()
-    top_p = _elevate_to(offd.edge_poles, DEG)[e_off].copy()
+    top_p = o_poles[e_off].copy()
     top_w = o_weights[e_off].copy()
     rev = ~along
     for a in (bottom_p, bottom_w, top_p, top_w):

@@ -18,7 +18,7 @@ import FreeCADGui
 from lnsurf_cad.errors import LNSurfError
 
 from . import export, features, icon
-from .thicken import is_ln_thicken
+from .thicken import is_ln_thicken, makeLNThicken
 
 COMMANDS = ["LNSurf_Interpolate", "LNSurf_Offset", "LNSurf_Thicken", "LNSurf_ExportSTEP"]
 
@@ -125,48 +125,53 @@ class InterpolateCommand(_Command):
         _fit_view()
 
 
-class OffsetCommand(_Command):
+class _OnSurfacesCommand(_Command):
+    """A feature on each selected (valid) LN surface, in one undoable step."""
+
+    title = ""
+
+    def IsActive(self):
+        return bool(_surfaces())
+
+    def make(self, surface, doc):
+        raise NotImplementedError
+
+    def Activated(self):
+        doc = FreeCAD.ActiveDocument
+        with _transaction(doc, self.title):
+            for s in _surfaces():
+                self.make(s, doc)
+        _fit_view()
+
+
+class OffsetCommand(_OnSurfacesCommand):
     name = "LNSurf_Offset"
     pixmap = "LNSurf_Offset.svg"
     menu = "Exact offset"
+    title = "LN offset"
     tooltip = (
         "Exact (rational) offset of the selected LN surfaces, created at once at "
         f"{features.DEFAULT_OFFSET:g} mm along the normals; change Distance in the "
         "property view and recompute. Several offsets of one surface are fine."
     )
 
-    def IsActive(self):
-        return bool(_surfaces())
-
-    def Activated(self):
-        doc = FreeCAD.ActiveDocument
-        with _transaction(doc, "LN offset"):
-            for s in _surfaces():
-                features.makeLNOffset(s, doc=doc, recompute=False)
-        _fit_view()
+    def make(self, surface, doc):
+        features.makeLNOffset(surface, doc=doc, recompute=False)
 
 
-class ThickenCommand(_Command):
+class ThickenCommand(_OnSurfacesCommand):
     name = "LNSurf_Thicken"
     pixmap = "LNSurf_Thicken.svg"
     menu = "Thicken (exact solid)"
+    title = "LN thicken"
     tooltip = (
         "Exact thick solid of the selected LN surfaces: the surface, its exact offset at "
         f"{features.DEFAULT_OFFSET:g} mm and side walls along the boundary; change "
         "Thickness in the property view and recompute."
     )
 
-    def IsActive(self):
-        return bool(_surfaces())
-
-    def Activated(self):
-        from .thicken import makeLNThicken
-
-        doc = FreeCAD.ActiveDocument
-        with _transaction(doc, "LN thicken"):
-            for s in _surfaces():
-                makeLNThicken(s, doc=doc, recompute=False)
-        _fit_view()
+    def make(self, surface, doc):
+        makeLNThicken(surface, doc=doc, recompute=False)
 
 
 class ExportStepCommand(_Command):

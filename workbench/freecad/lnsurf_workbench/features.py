@@ -382,15 +382,53 @@ class LNSurface(_StateMixin):
 # --------------------------------------------------------------------------- offset
 
 
-class LNOffset(_StateMixin):
-    """Proxy of the exact offset feature (``Part::FeaturePython``)."""
-
-    TYPE = "LNSurf::Offset"
-    MEASURED = ("Faces", "ForwardError", "SelfIntersections", "Status")
+class OnLNSurface(_StateMixin):
+    """Base of the features built on an LN surface feature (``Base``): the exact offset
+    and the thick solid."""
 
     def __init__(self, obj):
         obj.Proxy = self
         self._add_properties(obj)
+
+    def _add_properties(self, obj) -> None:
+        raise NotImplementedError
+
+    def onDocumentRestored(self, obj):
+        self._add_properties(obj)
+
+    @staticmethod
+    def base_of(obj):
+        """The ``Base`` LN surface feature (the feature fails without one)."""
+        base = obj.Base
+        if base is None or not is_ln_surface(base):
+            _fail(obj, "Base must be an LN surface feature")
+        return base
+
+
+def make_on_surface(proxy, base, prop: str, value: float, name: str, doc, recompute: bool,
+                    icon_name: str, color):
+    """Create a ``proxy`` feature (an :class:`OnLNSurface`) on the LN surface ``base``
+    with ``prop`` = ``value`` (mm); the view provider gets the icon and colour."""
+    if not is_ln_surface(base):
+        raise lnsurf_cad.InputError(f"{getattr(base, 'Label', base)} is not an LN surface")
+    doc = _document(doc or base.Document)
+    obj = doc.addObject("Part::FeaturePython", name)
+    proxy(obj)
+    obj.Base = base
+    setattr(obj, prop, float(value))
+    if FreeCAD.GuiUp:
+        ViewProviderLN(obj.ViewObject, icon_name)
+        obj.ViewObject.ShapeColor = color
+    if recompute:
+        doc.recompute()
+    return obj
+
+
+class LNOffset(OnLNSurface):
+    """Proxy of the exact offset feature (``Part::FeaturePython``)."""
+
+    TYPE = "LNSurf::Offset"
+    MEASURED = ("Faces", "ForwardError", "SelfIntersections", "Status")
 
     def _add_properties(self, obj) -> None:
         _add(obj, "App::PropertyLink", "Base", "Offset", "LN surface feature to offset")
@@ -408,13 +446,8 @@ class LNOffset(_StateMixin):
              _MEASURED)
         _set_read_only(obj, self.MEASURED)
 
-    def onDocumentRestored(self, obj):
-        self._add_properties(obj)
-
     def execute(self, obj):
-        base = obj.Base
-        if base is None or not is_ln_surface(base):
-            _fail(obj, "Base must be an LN surface feature")
+        base = self.base_of(obj)
         distance = float(obj.Distance.Value)
         follow_label(obj, "Offset", distance)
         error = None
@@ -534,18 +567,11 @@ def makeLNSurface(mesh=None, source_file: str = "", normals: str | None = None,
 def makeLNOffset(base, distance: float = DEFAULT_OFFSET, doc=None, name: str = "LNOffset",
                  recompute: bool = True):
     """Create an exact offset feature of the LN surface feature ``base``."""
-    if not is_ln_surface(base):
-        raise lnsurf_cad.InputError(f"{getattr(base, 'Label', base)} is not an LN surface")
-    doc = _document(doc or base.Document)
-    obj = doc.addObject("Part::FeaturePython", name)
-    LNOffset(obj)
-    obj.Base = base
-    obj.Distance = float(distance)
+    obj = make_on_surface(LNOffset, base, "Distance", distance, name, doc, False,
+                          "LNSurf_Offset.svg", (0.95, 0.6, 0.25))
     if FreeCAD.GuiUp:
-        ViewProviderLN(obj.ViewObject, "LNSurf_Offset.svg")
-        obj.ViewObject.ShapeColor = (0.95, 0.6, 0.25)
         obj.ViewObject.Transparency = 35
         obj.ViewObject.DisplayMode = "Shaded"  # its many patch seams would hide the base
     if recompute:
-        doc.recompute()
+        obj.Document.recompute()
     return obj

@@ -7,35 +7,27 @@ A thin command (``commands.ThickenCommand``) creates it; this proxy calls the li
 
 from __future__ import annotations
 
-import FreeCAD
-
 from lnsurf_cad.errors import LNSurfError
 
 from . import part_builder
 from .features import (
     _MEASURED,
     DEFAULT_OFFSET,
-    ViewProviderLN,
+    OnLNSurface,
     _add,
-    _document,
     _fail,
     _set_read_only,
-    _StateMixin,
     _succeeded,
     follow_label,
-    is_ln_surface,
+    make_on_surface,
 )
 
 
-class LNThicken(_StateMixin):
+class LNThicken(OnLNSurface):
     """Proxy of the thick solid feature (``Part::FeaturePython``)."""
 
     TYPE = "LNSurf::Thicken"
     MEASURED = ("Faces", "Volume", "VolumeError", "Status")
-
-    def __init__(self, obj):
-        obj.Proxy = self
-        self._add_properties(obj)
 
     def _add_properties(self, obj) -> None:
         _add(obj, "App::PropertyLink", "Base", "Thicken", "LN surface feature to thicken")
@@ -52,13 +44,8 @@ class LNThicken(_StateMixin):
              _MEASURED)
         _set_read_only(obj, self.MEASURED)
 
-    def onDocumentRestored(self, obj):
-        self._add_properties(obj)
-
     def execute(self, obj):
-        base = obj.Base
-        if base is None or not is_ln_surface(base):
-            _fail(obj, "Base must be an LN surface feature")
+        base = self.base_of(obj)
         thickness = float(obj.Thickness.Value)
         follow_label(obj, "Thicken", thickness)
         error = None
@@ -89,18 +76,5 @@ def is_ln_thicken(obj) -> bool:
 def makeLNThicken(base, thickness: float = DEFAULT_OFFSET, doc=None, name: str = "LNThicken",
                   recompute: bool = True):
     """Create the exact thick solid feature of the LN surface feature ``base``."""
-    import lnsurf_cad
-
-    if not is_ln_surface(base):
-        raise lnsurf_cad.InputError(f"{getattr(base, 'Label', base)} is not an LN surface")
-    doc = _document(doc or base.Document)
-    obj = doc.addObject("Part::FeaturePython", name)
-    LNThicken(obj)
-    obj.Base = base
-    obj.Thickness = float(thickness)
-    if FreeCAD.GuiUp:
-        ViewProviderLN(obj.ViewObject, "LNSurf_Thicken.svg")
-        obj.ViewObject.ShapeColor = (0.55, 0.75, 0.45)
-    if recompute:
-        doc.recompute()
-    return obj
+    return make_on_surface(LNThicken, base, "Thickness", thickness, name, doc, recompute,
+                           "LNSurf_Thicken.svg", (0.55, 0.75, 0.45))
