@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConstructionError, name_places
+from ..mesh.slivers import SLIVER_ANGLE, sliver_flips
 from . import edges as ek
 from .bisect import bisect_elements, split_ears
 from .corner_symmetry import symmetric_cubics
@@ -158,8 +159,10 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
     flips = inserted = ears = reverted = 0
     n_input = len(mesh.vertices)
+    slivers = 0
     if fallback:
         mesh, flips = _planar_flips(mesh)
+        mesh, slivers = _sliver_flips(mesh)
         if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
             mesh, ears = split_ears(mesh)
     best = None
@@ -211,6 +214,10 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if flips:
         notes.insert(0, f"{flips} edge(s) flipped inside planar regions (Delaunay; the "
                         "vertices and the plane are unchanged)")
+    if slivers:
+        notes.insert(0, f"{slivers} fold-over sliver(s) (faces seen edge-on from all their "
+                        f"corner normals, > {SLIVER_ANGLE:g}°) removed by flipping an edge; "
+                        "the vertices and normals are unchanged")
     bad = np.nonzero(np.isin(out.status, BAD_STATUS))[0]
     surface = LNSurface(
         vertices=st.V, normals=np.asarray(mesh.normals, float), faces=st.faces,
@@ -288,6 +295,22 @@ def _normals_back(mesh, bad: np.ndarray):
     changed = at & (cn != mesh.normal_estimate).any(axis=2)
     cn[at] = mesh.normal_estimate[at]
     return replace(mesh, corner_normals=cn, normal_estimate=None), int(changed.sum())
+
+
+def _sliver_flips(mesh):
+    """Edge flips that remove fold-over slivers (:func:`.flips.sliver_flips`)."""
+    from dataclasses import replace
+
+    from ..mesh import wedges_of
+
+    wedge, _ = wedges_of(mesh)
+    carried = () if mesh.normal_estimate is None else (mesh.normal_estimate,)
+    faces, cn, carried, n = sliver_flips(np.asarray(mesh.vertices, float), mesh.faces,
+                                         mesh.face_corner_normals(), wedge, carried)
+    if n == 0:
+        return mesh, 0
+    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
+                   normal_estimate=carried[0] if carried else None), n
 
 
 def _planar_flips(mesh):

@@ -418,7 +418,7 @@ def _flip_fold_overs(st: _Cleaning) -> None:
     if not fold.any():
         return
     n = normals_without(st.vertices, st.faces, fold)
-    faces, _cn, flips = sliver_flips(st.vertices, st.faces, n[st.faces], st.faces.copy())
+    faces, _cn, _, flips = sliver_flips(st.vertices, st.faces, n[st.faces], st.faces.copy())
     if flips == 0:
         return
     changed = np.nonzero((faces != st.faces).any(axis=1))[0]

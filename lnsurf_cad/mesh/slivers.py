@@ -35,7 +35,7 @@ def _worst_cos(vertices, tri, normals):
 
 
 def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.ndarray,
-                 wedge: np.ndarray):
+                 wedge: np.ndarray, carried: tuple = ()):
     """Flip an edge of every fold-over sliver so that both new faces face their normals.
 
     A face whose three corner normals are all more than SLIVER_ANGLE from its own normal
@@ -48,13 +48,16 @@ def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.nda
     Args:
         vertices (V, 3); faces (F, 3); corner_normals (F, 3, 3) unit; wedge (F, 3) wedge of
             every corner (an edge whose ends are in different wedges is a crease: kept).
+        carried: further (F, 3, ...) per-corner arrays to keep with their corners (e.g.
+            the normal estimate).
 
     Returns:
-        (faces, corner normals, number of flips).
+        (faces, corner normals, carried arrays, number of flips).
     """
     from .topology import mesh_edges
 
     faces, cn, wedge = faces.copy(), corner_normals.copy(), wedge.copy()
+    carried = [np.array(c) for c in carried]
     lim = np.cos(np.radians(SLIVER_ANGLE))
     total = 0
     for _ in range(10):
@@ -99,7 +102,7 @@ def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.nda
                 continue
             _s, g1, g2, k1, a1, b1, k2, new = best
             corners = [[(g1, k1), (g1, a1), (g2, k2)], [(g2, k2), (g1, b1), (g1, k1)]]
-            old = [faces, cn, wedge]
+            old = [faces, cn, wedge] + carried
             vals = [[np.stack([arr[g, k] for g, k in row]) for row in corners] for arr in old]
             for arr, (r1, r2) in zip(old, vals, strict=True):
                 arr[g1], arr[g2] = r1, r2
@@ -109,7 +112,7 @@ def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.nda
         if done == 0:
             break
         total += done
-    return faces, cn, total
+    return faces, cn, tuple(carried), total
 
 
 def fold_over_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
