@@ -22,6 +22,8 @@ __all__ = ["StepFaces"]
 
 _REF = re.compile(r"#(\d+)")
 _HEAD = re.compile(r"\s*#(\d+)\s*=\s*(.*)\Z", re.S)
+_UNCERTAINTY = re.compile(
+    r"UNCERTAINTY_MEASURE_WITH_UNIT\s*\(\s*LENGTH_MEASURE\s*\(\s*([-+0-9.eEdD]+)\s*\)")
 
 
 def _statements(data: str) -> list[str]:
@@ -57,10 +59,16 @@ class StepFaces:
         entities: (id, body) pairs, body being the text after ``=`` (no ``;``), in
             increasing id order.
         faces: ids of the ADVANCED_FACEs (the shells' faces, in their order).
+        uncertainty: the largest length uncertainty of the file's representation
+            contexts (None if it has none).  The faces' edges and vertices were written
+            within it (OCCT writes its largest shape tolerance), so the body that carries
+            them needs at least this uncertainty, or a reader that takes its precision from
+            the file finds gaps in their wires.
     """
 
     entities: tuple[tuple[int, str], ...]
     faces: tuple[int, ...]
+    uncertainty: float | None = None
 
     @staticmethod
     def from_step_text(text: str) -> StepFaces:
@@ -91,7 +99,9 @@ class StepFaces:
             keep.add(i)
             todo += _refs(table[i])
         ents = tuple((i, table[i]) for i in sorted(keep))
-        return StepFaces(ents, tuple(dict.fromkeys(faces)))
+        unc = [float(m.group(1)) for body in table.values()
+               if (m := _UNCERTAINTY.match(body))]
+        return StepFaces(ents, tuple(dict.fromkeys(faces)), max(unc) if unc else None)
 
     def render(self, first_id: int) -> tuple[str, list[int]]:
         """The entities renumbered consecutively from ``first_id`` (one per line), and the

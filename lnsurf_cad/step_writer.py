@@ -489,7 +489,10 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
 
     # --- product structure and context --------------------------------------------------
     size = desc.bbox_diagonal() if V else 1.0
-    unc = _real_str([max(1e-7, 1e-7 * size)])[0]
+    unc = max(1e-7, 1e-7 * size)
+    if extra is not None and extra.uncertainty is not None:  # the carried faces' tolerance
+        unc = max(unc, extra.uncertainty)
+    unc = _real_str([unc])[0]
     if n_pieces > 1:  # one shell per connected piece; the first is #p+11, as for one
         order = np.argsort(label, kind="stable")
         face_ids = face_ids[order]

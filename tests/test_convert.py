@@ -316,6 +316,45 @@ def test_cli_convert_with_offsets_and_step_roundtrip(cli, tmp_path, capsys):
     assert all(is_valid(s) for s in bodies.values())
 
 
+def _invalid_faces(path):
+    """Numbers of the faces of a STEP file (read back by OCCT) that fail BRepCheck."""
+    from lnsurf_cad.occ import read_step
+    from lnsurf_cad.occ.sampling import is_valid
+
+    faces = [f for _, s in read_step(path) for f in S.shape_faces(s)]
+    return [i for i, f in enumerate(faces) if not is_valid(f)], len(faces)
+
+
+def test_cli_whole_shell1_every_face_written_is_valid(cli, tmp_path, capsys):
+    """Issue 13 item 5: ``convert shell1.brep --tol 0.05 --offset 1`` on all 99 faces (all
+    valid in the input).  Two faces of the output failed BRepCheck: a kept face whose
+    edges have tolerances up to 7e-5 in a body written with the LN data's uncertainty
+    (3.7e-6: the reader found gaps in its wire), and OCCT's offset of it (a wire that
+    crosses itself).  Now the body's uncertainty covers the carried faces, and OCCT's
+    offsets that are invalid or whose edges lie further off than --tol are not written:
+    the summary says so, face by face."""
+    out = tmp_path / "s1.step"
+    rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.05",
+              "--offset", "1", "-q"])
+    assert rc == 0
+    invalid, n = _invalid_faces(out)
+    assert n > 99 and invalid == []
+
+
+def test_cli_invalid_occt_offsets_are_reported_not_written(cli, tmp_path, capsys):
+    out = tmp_path / "s1.step"
+    rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.05",
+              "--faces", "13,27,30", "--offset", "1"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert _invalid_faces(out)[0] == []
+    lines = {int(ln.split("face ")[1].split()[0]): ln for ln in text.splitlines()
+             if ln.startswith("  offset +1       face ")}
+    assert "no offset written" in lines[27] and "edge tolerances up to" in lines[27]
+    assert "self-intersects" in lines[30] and "self-intersects" not in lines[27]
+    assert "nan" not in text
+
+
 def test_cli_wing_exits_2_with_one_line(cli, tmp_path, capsys):
     rc = cli(["convert", _data("wing.brep"), "-o", str(tmp_path / "w.step"), "--tol", "0.01"])
     err = capsys.readouterr().err

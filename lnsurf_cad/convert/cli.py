@@ -207,7 +207,7 @@ def _run(args, src, label, out, times, prog) -> int:
             descs.append(off.to_shell_description(f"offset {d:g}"))
             fallbacks, shapes = [], []
             for r, f in kept:
-                s, how = offset_kept_face(f, d)
+                s, how = offset_kept_face(f, d, max_tolerance=args.tol)
                 err = offset_face_error(f, s, d) if s is not None else float("nan")
                 fallbacks.append((r.index, how, err))
                 shapes.append(s)
@@ -261,6 +261,7 @@ def _summary(args, label, res, offsets, times, out) -> None:
         print(f"  offset {d:<+8g} LN: exact rational (degree 10), forward error {err:.1e}{warn}",
               file=o)
         for idx, how, e in fallbacks:
-            print(f"  offset {d:<+8g} face {idx} kept: {how}, measured error {e:.1e}", file=o)
+            err = "" if np.isnan(e) else f", measured error {e:.1e}"
+            print(f"  offset {d:<+8g} face {idx} kept: {how}{err}", file=o)
     tt = ", ".join(f"{k} {v:.2f}s" for k, v in times.items())
     print(f"  time        {tt}", file=o)

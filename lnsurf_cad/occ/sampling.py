@@ -412,13 +412,22 @@ def _numpy_surface(surface):
     return fast
 
 
-def offset_kept_face(face: OccFace, distance: float):
+def offset_kept_face(face: OccFace, distance: float, max_tolerance: float | None = None):
     """Offset of a face kept as it is, and how it was made.
+
+    Args:
+        face: the kept face.
+        distance: offset distance along the face normal.
+        max_tolerance: largest edge / vertex tolerance accepted on OCCT's offset (default:
+            10× the face's own).  OCCT's simple offset "succeeds" on faces where the join
+            fails by giving its edges tolerances of the size of the offset itself; such a
+            face passes BRepCheck but its boundary is not where the offset is.
 
     Returns:
         (shape, how): ``how`` is ``"translated plane (exact)"``, ``"analytic <kind>
         (exact)"`` or ``"OCCT <type>"`` for the procedural offset of a free-form face.
-        ``shape`` is None if OCCT failed.
+        ``shape`` is None if OCCT gave no valid offset; ``how`` then says why (and whether
+        the offset self-intersects: 1 + d·κ ≤ 0 at a sampled point of the face).
     """
     from OCP.BRepOffset import BRepOffset_Skin
     from OCP.BRepOffsetAPI import BRepOffsetAPI_MakeOffsetShape
@@ -430,9 +439,12 @@ def offset_kept_face(face: OccFace, distance: float):
         tr = gp_Trsf()
         tr.SetTranslation(gp_Vec(*(distance * n)))
         return BRepBuilderAPI_Transform(face.face, tr, True).Shape(), "translated plane (exact)"
+    limit = 10 * max_shape_tolerance(face.face) if max_tolerance is None else max_tolerance
     shape, why = None, "OCCT offset failed"
-    # the join algorithm first; where it fails (e.g. a sphere face with a pole), OCCT's
-    # simple offset (offset surface per face, edges rebuilt), which has no joins to make
+    # the join algorithm first; where it fails or gives an invalid face (e.g. a sphere face
+    # with a pole; a wire that crosses itself on a strongly curved face), OCCT's simple
+    # offset (offset surface per face, edges rebuilt), which has no joins to make.  A
+    # result is taken only if it passes BRepCheck: every face written must be valid.
     for how in ("join", "simple"):
         mk = BRepOffsetAPI_MakeOffsetShape()
         try:
@@ -442,12 +454,22 @@ def offset_kept_face(face: OccFace, distance: float):
             else:
                 mk.PerformBySimple(face.face, float(distance))
             if mk.IsDone() and not mk.Shape().IsNull():
-                shape = mk.Shape()
-                break
+                tol = max_shape_tolerance(mk.Shape())
+                if not is_valid(mk.Shape()):
+                    why = "OCCT's offset is not valid (BRepCheck)"
+                elif tol > limit:
+                    why = (f"OCCT's offset has edge tolerances up to {tol:.2g} "
+                           f"(accepted: {limit:.2g})")
+                else:
+                    shape = mk.Shape()
+                    break
         except Exception as exc:  # noqa: BLE001 - OCCT raises Standard_Failure subclasses
             why = f"OCCT offset failed ({type(exc).__name__})"
     if shape is None:
-        return None, why
+        worst = _offset_regularity(face, distance)
+        if worst <= 0:
+            why += f"; the offset self-intersects (1 − d·κ down to {worst:.2g})"
+        return None, "no offset written: " + why
     faces = shape_faces(shape)
     kinds = sorted({_KINDS.get(BRepAdaptor_Surface(f).GetType(), "other") for f in faces})
     exact = all(k in ANALYTIC_OFFSET for k in kinds)
@@ -455,14 +477,50 @@ def offset_kept_face(face: OccFace, distance: float):
     return shape, how
 
 
-def offset_face_error(face: OccFace, shape, distance: float, n: int = 9) -> float:
-    """Max distance between p + d·n of the original face (sample grid inside the face) and
-    the offset shape (its faces' surfaces, by projection)."""
+def max_shape_tolerance(shape) -> float:
+    """Largest edge / vertex / face tolerance of a shape."""
+    from OCP.ShapeAnalysis import ShapeAnalysis_ShapeTolerance
+
+    return float(ShapeAnalysis_ShapeTolerance().Tolerance(shape, 1))
+
+
+def _face_samples(face: OccFace, n: int) -> np.ndarray:
+    """(m, 2) parameters inside the face: an n × n grid, refined on narrow faces (where
+    no grid point falls inside), else points of its boundary curves."""
     u0, u1, v0, v1 = face.uv_bounds
-    g = (np.arange(n) + 0.5) / n
-    uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
-    uv = uv.reshape(-1, 2)
-    uv = uv[face.inside(uv)]
+    for k in (n, 5 * n, 25 * n):
+        g = (np.arange(k) + 0.5) / k
+        uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
+        uv = uv.reshape(-1, 2)
+        uv = uv[face.inside(uv)]
+        if len(uv):
+            return uv if len(uv) <= n * n else uv[:: len(uv) // (n * n) + 1]
+    t = (np.arange(n) + 0.5) / n
+    return np.concatenate([c.uv(c.t0 + (c.t1 - c.t0) * t) for c in face.boundary
+                           if not c.degenerate] or [np.zeros((0, 2))])
+
+
+def _offset_regularity(face: OccFace, distance: float, n: int = 15) -> float:
+    """min over samples of 1 − d·κᵢ, κᵢ the eigenvalues of I⁻¹·II with II = x_uv·n and n
+    the face's normal (the convention of :mod:`lnsurf_cad.ln.offset`): ≤ 0 where the
+    offset at d self-intersects or is singular."""
+    uv = _face_samples(face, n)
+    if not len(uv):
+        return float("inf")
+    first, second = face.fundamental_forms(uv)
+    ok = np.abs(np.linalg.det(first)) > 1e-300
+    if not ok.any():
+        return float("inf")
+    shape_op = np.linalg.solve(first[ok], face.sign * second[ok])
+    k = np.linalg.eigvals(shape_op).real
+    return float(np.min(1 - distance * k))
+
+
+def offset_face_error(face: OccFace, shape, distance: float, n: int = 9) -> float:
+    """Max distance between p + d·n of the original face (sample points inside the face,
+    on narrow faces on its boundary) and the offset shape (its faces' surfaces, by
+    projection)."""
+    uv = _face_samples(face, n)
     if not len(uv):
         return float("nan")
     p, _, _ = face.eval(uv)
