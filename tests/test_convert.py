@@ -355,6 +355,35 @@ def test_cli_invalid_occt_offsets_are_reported_not_written(cli, tmp_path, capsys
     assert "nan" not in text
 
 
+def test_uv_triangulation_has_no_flat_hull_triangles(monkeypatch):
+    """Issue 13 item 7: on ec_soapbox-A.stp (OCCT's data/step) faces 51, 58, 62, 63 and 66
+    could not be converted: "edge ... is shared by 3 faces (non-manifold edge)".  Three
+    nearly collinear points of a boundary pcurve formed a flat Delaunay triangle outside
+    the face whose centre is ON the boundary.  Faces 60 and 62 alone show it in the
+    first round; the whole part (see the benchmark) converts 62 and 63 now."""
+    from lnsurf_cad.mesh import mesh_edges
+
+    path = os.path.join(REPO, "samples", "real", "ec_soapbox-A.stp")
+    src = S.OccShape(S.read_shape(path), [60, 62], "soapbox")
+    import lnsurf_cad.convert.pipeline as P
+
+    meshes = []
+    assemble = P.ConversionMesh.assemble
+
+    def spy(self, faces=None):
+        out = assemble(self, faces)
+        meshes.append(out[1])
+        return out
+
+    monkeypatch.setattr(P.ConversionMesh, "assemble", spy)  # records every union mesh
+    res = convert(src, 0.15, max_rounds=0)
+    assert meshes
+    for F in meshes:
+        _, fe, _, _ = mesh_edges(F)
+        assert np.bincount(fe.ravel()).max() <= 2
+    assert not any("non-manifold" in r.reason for r in res.faces)
+
+
 def test_cli_wing_exits_2_with_one_line(cli, tmp_path, capsys):
     rc = cli(["convert", _data("wing.brep"), "-o", str(tmp_path / "w.step"), "--tol", "0.01"])
     err = capsys.readouterr().err

@@ -141,6 +141,20 @@ def test_offset_label_follows_its_distance(headless):
         "Thicken 0.5 mm"
 
 
+def test_measured_figures_show_their_digits(headless):
+    """Issue 13 item 10: MaxG1Angle 4e-14 and InterpolationError 1e-17 were shown as
+    "0.00" (FreeCAD's float editor); every measured figure now has a read-only text with
+    its digits and unit beside the (hidden) float that scripts read.  The checks of each
+    text against its float are in headless_check.check_figures (errors above)."""
+    report, _ = headless
+    shown = report["figures_shown"]
+    assert {"from_file", "Offset05", "thicken"} <= set(shown)
+    g1 = shown["from_file"]["MaxG1Angle"]
+    assert g1.endswith(" rad") and "e-" in g1 and not g1.startswith("0.00")
+    assert shown["from_file"]["InterpolationError"].endswith("× size")
+    assert report["errors"] == []
+
+
 def test_thicken_feature_is_an_exact_solid(headless):
     """Issue 11 item 3 in FreeCAD: the Thicken feature is a valid closed solid whose
     volume (FreeCAD's) matches Steiner's formula, exported to STEP as one solid; a

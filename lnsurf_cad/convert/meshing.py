@@ -379,8 +379,18 @@ class ConversionMesh:
                  - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
         neg = area2 < 0
         simp[neg] = simp[neg][:, ::-1]
+        # drop flat triangles: three nearly collinear points of one boundary edge (a
+        # pcurve bent inwards by 5e-7 over 0.7 in v = 82.65) form a hull simplex outside
+        # the face whose centre the classifier finds ON the boundary, so it passes the
+        # inside test; it makes each of the two boundary segments an edge of three
+        # triangles in the union mesh (ec_soapbox-A faces 51, 58, 62, 63, 66).  Judged by
+        # its shape -- twice the area against the longest edge squared, ~ the smallest
+        # angle -- since the refinement keeps real triangles above 20°.
         scale = max(self.h[k] if self.h else 1.0, 1e-300)
-        simp = simp[np.abs(area2) > 1e-10 * scale * scale]
+        longest2 = np.max([((b - a) ** 2).sum(1), ((c - b) ** 2).sum(1),
+                           ((a - c) ** 2).sum(1)], axis=0)
+        simp = simp[(np.abs(area2) > 1e-10 * scale * scale)
+                    & (np.abs(area2) > 1e-6 * longest2)]
         simp = simp[face.inside(uv[simp].mean(axis=1))]
         if face.sign < 0:
             simp = simp[:, ::-1]

@@ -45,6 +45,7 @@ def check_base(R, name, obj, v, size_tol=1e-9, g1_tol=1e-8):
     info["g1_angle_shape"], info["g1_edges"] = C.g1_angle(shape)
     info["measure_seconds"] = time.time() - t
     R[name] = info
+    check_figures(R, name, obj, ("MaxG1Angle", "InterpolationError"))
     if not (info["valid_object"] and info["shape_valid"]):
         R.fail(f"{name}: invalid ({info['state']})")
     if info["interpolation_distToShape"] > size_tol:
@@ -54,6 +55,21 @@ def check_base(R, name, obj, v, size_tol=1e-9, g1_tol=1e-8):
     if set(info["edge_uses"]) - {"1", "2"}:
         R.fail(f"{name}: edges used by other than 1 or 2 faces: {info['edge_uses']}")
     return info
+
+
+def check_figures(R, name, obj, props):
+    """Issue 13 item 10: measured figures are shown with their digits (the property
+    editor shows a float with 2 decimals: 4e-14 rad read "0.00"): the float is hidden
+    (scripts read it) and a read-only text shows it, e.g. "4.05e-14 rad"."""
+    for p in props:
+        value, text = getattr(obj, p), getattr(obj, p + "Text")
+        shown = float(text.split()[0])
+        if abs(shown - value) > 5e-3 * abs(value) or (value != 0 and shown == 0):
+            R.fail(f"{name}: {p}Text {text!r} does not show {p} = {value!r}")
+        if "Hidden" not in obj.getEditorMode(p) or "ReadOnly" not in obj.getEditorMode(p + "Text"):
+            R.fail(f"{name}: editor modes {p} {obj.getEditorMode(p)}, "
+                   f"{p}Text {obj.getEditorMode(p + 'Text')}")
+    R.data.setdefault("figures_shown", {})[name] = {p: getattr(obj, p + "Text") for p in props}
 
 
 def check_part_api(R, features, obj):
@@ -108,6 +124,7 @@ def check_thicken(R, base):
     info["bad_status"] = bad.Status
     R["thicken"] = info
     R["thicken_label"] = th.Label
+    check_figures(R, "thicken", th, ("VolumeError",))
     if not (info["valid"] and info["shape_valid"] and info["shape_type"] == "Solid"
             and th.VolumeError <= 1e-9 and info["free_edges"] == 0
             and info["step_solids"] == 1 and info["step_volume_error"] <= 1e-9):
@@ -145,6 +162,7 @@ def check_offsets(R, features, base, v):
         if o is off:
             item["g1_angle_shape"], item["g1_edges"] = C.g1_angle(o.Shape, 2)
         info[key] = item
+        check_figures(R, key, o, ("ForwardError",))
         if not (item["valid"] and item["shape_valid"]):
             R.fail(f"{key}: invalid")
         if item["distance_error"] > 1e-9:

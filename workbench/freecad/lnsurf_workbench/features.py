@@ -123,6 +123,32 @@ def _add(obj, kind: str, name: str, group: str, doc: str, attr: int = 0) -> bool
     return True
 
 
+def _add_measured(obj, name: str, doc: str) -> None:
+    """A measured figure as two properties: ``name`` (float, for scripts; hidden in the
+    property editor, which shows floats with the user's 2 decimals, so 4e-14 reads
+    "0.00") and ``name + "Text"`` (read-only string with 3 significant digits and the
+    unit, what the user sees)."""
+    _add(obj, "App::PropertyFloat", name, "Measured", doc + f" (shown as {name}Text)",
+         _MEASURED)
+    _add(obj, "App::PropertyString", name + "Text", "Measured", doc, _MEASURED)
+    obj.setEditorMode(name, 2)
+    obj.setEditorMode(name + "Text", 1)
+
+
+def figure_text(value: float, unit: str = "") -> str:
+    """A measured figure as the property editor shows it: ``"4.05e-14 rad"``."""
+    value = float(value)
+    text = "0" if value == 0 else (f"{value:.3g}" if 1e-3 <= abs(value) < 1e6
+                                   else f"{value:.2e}")
+    return f"{text} {unit}".strip()
+
+
+def set_measured(obj, name: str, value: float, unit: str = "") -> None:
+    """Set a figure made by :func:`_add_measured` (float and text)."""
+    setattr(obj, name, float(value))
+    setattr(obj, name + "Text", figure_text(value, unit))
+
+
 def _succeeded(obj) -> None:
     """A feature built: its next error is reported again (see :func:`_fail`)."""
     if getattr(obj, "Proxy", None) is not None:
@@ -239,7 +265,7 @@ class LNSurface(_StateMixin):
     """Proxy of the LN surface feature (``Part::FeaturePython``)."""
 
     TYPE = "LNSurf::Surface"
-    MEASURED = ("Faces", "Elements", "MaxG1Angle", "InterpolationError", "Status")
+    MEASURED = ("Faces", "Elements", "Status")
 
     def __init__(self, obj):
         obj.Proxy = self
@@ -270,11 +296,10 @@ class LNSurface(_StateMixin):
         _add(obj, "App::PropertyInteger", "Elements", "Measured",
              "mesh elements (ln: triangles = macro elements; linnor: quads and triangles)",
              _MEASURED)
-        _add(obj, "App::PropertyFloat", "MaxG1Angle", "Measured",
-             "largest normal angle across shared edges (radians), measured on the "
-             "surface's Bézier data", _MEASURED)
-        _add(obj, "App::PropertyFloat", "InterpolationError", "Measured",
-             "largest distance surface-vertex / bounding-box diagonal", _MEASURED)
+        _add_measured(obj, "MaxG1Angle", "largest normal angle across shared edges "
+                      "(radians), measured on the surface's Bézier data")
+        _add_measured(obj, "InterpolationError", "largest distance surface-vertex / "
+                      "bounding-box diagonal")
         _add(obj, "App::PropertyString", "Status", "Measured",
              "notes of the construction, or the error", _MEASURED)
         _set_read_only(obj, self.MEASURED)
@@ -363,8 +388,8 @@ class LNSurface(_StateMixin):
         obj.Shape = shape
         obj.Faces = desc.n_faces
         obj.Elements = _elements(surface)
-        obj.MaxG1Angle = figures.g1_angle
-        obj.InterpolationError = figures.interpolation_error
+        set_measured(obj, "MaxG1Angle", figures.g1_angle, "rad")
+        set_measured(obj, "InterpolationError", figures.interpolation_error, "× size")
         notes = list(getattr(surface, "notes", ()))
         status = getattr(surface, "status", None)
         # folded / undecided / failed; fallback elements and planar regions are regular
@@ -428,7 +453,7 @@ class LNOffset(OnLNSurface):
     """Proxy of the exact offset feature (``Part::FeaturePython``)."""
 
     TYPE = "LNSurf::Offset"
-    MEASURED = ("Faces", "ForwardError", "SelfIntersections", "Status")
+    MEASURED = ("Faces", "SelfIntersections", "Status")
 
     def _add_properties(self, obj) -> None:
         _add(obj, "App::PropertyLink", "Base", "Offset", "LN surface feature to offset")
@@ -437,8 +462,8 @@ class LNOffset(OnLNSurface):
             obj.Distance = DEFAULT_OFFSET
         _add(obj, "App::PropertyInteger", "Faces", "Measured",
              "B-rep faces (rational degree (10, 10), 1 per sub-patch)", _MEASURED)
-        _add(obj, "App::PropertyFloat", "ForwardError", "Measured",
-             "max |offset point - (x + d n)| at sample parameters / model size", _MEASURED)
+        _add_measured(obj, "ForwardError", "max |offset point - (x + d n)| at sample "
+                      "parameters / model size")
         _add(obj, "App::PropertyInteger", "SelfIntersections", "Measured",
              "mesh elements where the offset is singular or reversed (|d| beyond a "
              "curvature radius): 0 for a clean offset", _MEASURED)
@@ -465,7 +490,7 @@ class LNOffset(OnLNSurface):
         try:
             from lnsurf_cad.ln.offset import forward_error
 
-            obj.ForwardError = float(forward_error(offset)[0])
+            set_measured(obj, "ForwardError", forward_error(offset)[0], "× size")
         except ImportError:
             pass
         bad = offset.self_intersections() if hasattr(offset, "self_intersections") else []

@@ -15,11 +15,13 @@ from .features import (
     DEFAULT_OFFSET,
     OnLNSurface,
     _add,
+    _add_measured,
     _fail,
     _set_read_only,
     _succeeded,
     follow_label,
     make_on_surface,
+    set_measured,
 )
 
 
@@ -27,7 +29,7 @@ class LNThicken(OnLNSurface):
     """Proxy of the thick solid feature (``Part::FeaturePython``)."""
 
     TYPE = "LNSurf::Thicken"
-    MEASURED = ("Faces", "Volume", "VolumeError", "Status")
+    MEASURED = ("Faces", "Volume", "Status")
 
     def _add_properties(self, obj) -> None:
         _add(obj, "App::PropertyLink", "Base", "Thicken", "LN surface feature to thicken")
@@ -38,8 +40,7 @@ class LNThicken(OnLNSurface):
              "B-rep faces: base, exact offset, one side wall per boundary edge", _MEASURED)
         _add(obj, "App::PropertyFloat", "Volume", "Measured",
              "volume by Steiner's formula from the exact curvatures (mm³)", _MEASURED)
-        _add(obj, "App::PropertyFloat", "VolumeError", "Measured",
-             "|FreeCAD's volume of the solid − Volume| / Volume", _MEASURED)
+        _add_measured(obj, "VolumeError", "|FreeCAD's volume of the solid − Volume| / Volume")
         _add(obj, "App::PropertyString", "Status", "Measured", "notes, or the error",
              _MEASURED)
         _set_read_only(obj, self.MEASURED)
@@ -63,7 +64,7 @@ class LNThicken(OnLNSurface):
         obj.Shape = shape
         obj.Faces = desc.n_faces
         obj.Volume = volume
-        obj.VolumeError = abs(shape.Volume - volume) / volume
+        set_measured(obj, "VolumeError", abs(shape.Volume - volume) / volume)
         obj.Status = (f"ok; exact thick solid of {thickness:g} mm ({shape.ShapeType}, "
                       f"volume {volume:.6g} mm³)")
         _succeeded(obj)
