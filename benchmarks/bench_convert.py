@@ -298,7 +298,8 @@ def pipeline(face, n, tmp, stage, occt: bool):
     runs and records one stage); returns (triangles, STEP MB of the native file)."""
     from lnsurf_cad.convert.measure import measure
     from lnsurf_cad.convert.meshing import ConversionMesh
-    from lnsurf_cad.convert.pipeline import _build, _spacing_for_count
+    from lnsurf_cad.convert.pipeline import _build
+    from lnsurf_cad.convert.spacing import spacing_for_count as _spacing_for_count
     from lnsurf_cad.ln.offset import offset_family
     from lnsurf_cad.occ import build_shell, write_step
     from lnsurf_cad.step_writer import write_step_native

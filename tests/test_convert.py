@@ -344,7 +344,7 @@ def test_cli_whole_shell1_every_face_written_is_valid(cli, tmp_path, capsys):
 def test_cli_invalid_occt_offsets_are_reported_not_written(cli, tmp_path, capsys):
     out = tmp_path / "s1.step"
     rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.05",
-              "--faces", "13,27,30", "--offset", "1"])
+              "--faces", "19,27,30", "--offset", "1"])
     text = capsys.readouterr().out
     assert rc == 0, text
     assert _invalid_faces(out)[0] == []

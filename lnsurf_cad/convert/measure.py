@@ -395,3 +395,58 @@ def measure(surface, faces, elem_face, elem_uv, level: int = 1, elements=None) -
     f2ln[bad] = np.inf
     ang[~np.isfinite(ang)] = np.pi
     return Deviation(ln2f, f2ln, ang, K)
+
+
+def measure_changed(surface, faces, tf, uv, ids, level, cache, items=()):
+    """Measure only the elements that changed since the last round (same mesh triangle and
+    bit-identical Bézier patches: the construction is local, so most are unchanged)."""
+    T = surface.n_elements
+    P = surface.patches.reshape(T, -1)
+    todo = np.arange(T)
+    old = None
+    if cache is not None:
+        pos = {int(t): i for i, t in enumerate(cache["ids"].tolist())}
+        j = np.array([pos.get(int(t), -1) for t in ids.tolist()])
+        has = j >= 0
+        same = np.zeros(T, bool)
+        same[has] = (cache["patches"][j[has]] == P[has]).all(axis=1)
+        todo = np.nonzero(~same)[0]
+        old = (j, same)
+    dev = measure(surface, faces, tf, uv, level=level, elements=todo)
+    if old is not None:
+        j, same = old
+        for name in ("ln_to_face", "face_to_ln", "normal_angle"):
+            getattr(dev, name)[same] = cache[name][j[same]]
+    new_cache = {"ids": ids.copy(), "patches": P.copy(), "ln_to_face": dev.ln_to_face.copy(),
+                 "face_to_ln": dev.face_to_ln.copy(), "normal_angle": dev.normal_angle.copy()}
+    bd, b_ang = boundary_deviation(surface, faces, list(items), with_angle=True)
+    return Deviation(dev.ln_to_face, dev.face_to_ln, np.maximum(dev.normal_angle, b_ang),
+                     dev.samples_per_element, bd), new_cache
+
+
+def border_items(cm, surface, tf, uv):
+    """LN border edges (one element: free face edges and creases) with the face border
+    curve they follow and its parameters at their two vertices."""
+    from ..mesh import edge_face_table
+
+    ef = edge_face_table(surface.face_edges, len(surface.edges))
+    border = np.nonzero((ef >= 0).sum(axis=1) == 1)[0]
+    items = []
+    for e in border.tolist():
+        el = int(ef[e].max())
+        k = int(tf[el])
+        ga, gb = (int(v) for v in surface.edges[e])
+        common = cm.common_edge(ga, gb)
+        if common is None:
+            continue
+        edge, ta, tb = common
+        cs = cm.curves.get((k, edge), [])
+        if not cs:
+            continue
+        curve = cs[0]
+        if len(cs) > 1:  # a seam used as a border: the pcurve nearest to the element
+            c0 = uv[el].mean(axis=0)
+            curve = min(cs, key=lambda c: float(np.sum((c.uv(np.array([ta]))[0] - c0) ** 2)))
+        items.append((el, e, k, curve, ta, tb))
+    return items
+
