@@ -347,6 +347,14 @@ def test_gui(tmp_path):
     assert thick_shot.exists() and thick_shot.stat().st_size > 10000
     assert report["offset_made"][0][3] == 1.0  # created at once with the default distance
     assert len(report["export"]["names"]) == 2
+    # issue 13 item 9: FreeCAD's default import merges the bodies into one object; the
+    # workbench's importer (File > Open, "STEP with named bodies") keeps one per body
+    imp = report["step_import"]
+    assert len(imp["default_import"]) == 1
+    assert [n for n, _f, _v in imp["named_import"]] == report["export"]["names"]
+    assert all(v and f > 0 for _n, f, v in imp["named_import"])
+    assert imp["named_import_stpZ"] == imp["named_import"]
+    assert report["step_import"]["modules_for_stpZ"][-1] == "freecad.lnsurf_workbench.step_import"
     assert len(report["report_lines_with_broken"]) == 1
     assert shot.exists() and shot.stat().st_size > 10000
     if os.environ.get("LNSURF_UPDATE_SCREENSHOT") == "1":

@@ -51,6 +51,40 @@ def new_objects(doc, before):
     return [o for o in doc.Objects if o.Name not in before]
 
 
+def check_step_import(R, path, labels):
+    """Issue 13 item 9: FreeCAD's own STEP import (ImportGui, default preferences) merges
+    the bodies of a file into one object; the workbench's importer, registered for
+    File > Open / Import as "STEP with named bodies", gives one object per body with its
+    name, also from a .stpZ."""
+    import gzip
+    import importlib
+    import shutil
+
+    import ImportGui
+
+    modules = FreeCAD.getImportType("step")
+    ours = [m for m in modules if m.startswith("freecad.lnsurf_workbench")]
+    info = {"modules_for_step": modules, "modules_for_stpZ": FreeCAD.getImportType("stpZ")}
+    plain = FreeCAD.newDocument("DefaultImport")
+    ImportGui.insert(path, plain.Name)  # what File > Open does with the default module
+    info["default_import"] = [o.Label for o in plain.Objects if o.TypeId == "Part::Feature"]
+    FreeCAD.closeDocument(plain.Name)
+    zpath = path + ".stpZ"
+    with open(path, "rb") as src, gzip.open(zpath, "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    for key, p in (("named_import", path), ("named_import_stpZ", zpath)):
+        if not ours:
+            break
+        d = importlib.import_module(ours[0]).open(p)
+        info[key] = [(o.Label, len(o.Shape.Faces), o.Shape.isValid()) for o in d.Objects
+                     if o.TypeId == "Part::Feature"]
+        FreeCAD.closeDocument(d.Name)
+    R["step_import"] = info
+    got = [lbl for lbl, _n, _v in info.get("named_import", [])]
+    if not ours or got != labels or info.get("named_import_stpZ") != info.get("named_import"):
+        R.fail(f"named STEP import: {info}")
+
+
 def main(R):
     from PySide import QtGui
 
@@ -150,6 +184,9 @@ def main(R):
                              if lbl in open(path, errors="replace").read()]}
     if len(R.data["export"]["names"]) != 2:
         R.fail(f"export names {R.data['export']}")
+    check_step_import(R, path, [base.Label, offset.Label])
+    Gui.getDocument(doc.Name).ActiveView  # back to the working document
+    FreeCAD.setActiveDocument(doc.Name)
 
     R.step("thicken")
     select(base)

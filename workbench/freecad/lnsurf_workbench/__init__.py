@@ -33,3 +33,7 @@ def icon(name: str) -> str:
 
 
 _add_repo_to_path()
+
+#: File > Open / Import filter of :mod:`.step_import` (one object per STEP body).
+STEP_IMPORT_FILTER = "STEP with named bodies, LN Surfaces (*.step *.stp *.stpZ *.STEP *.STP)"
+
