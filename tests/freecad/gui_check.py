@@ -185,7 +185,6 @@ def main(R):
     if len(R.data["export"]["names"]) != 2:
         R.fail(f"export names {R.data['export']}")
     check_step_import(R, path, [base.Label, offset.Label])
-    Gui.getDocument(doc.Name).ActiveView  # back to the working document
     FreeCAD.setActiveDocument(doc.Name)
 
     R.step("thicken")
