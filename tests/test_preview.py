@@ -538,3 +538,49 @@ def test_linnor_curvature_of_the_cube_sample():
     p = L.points[L.tris]
     area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
     assert (area * L.gauss[L.tris].mean(axis=1)).sum() == pytest.approx(4 * np.pi, rel=1e-2)
+
+
+def test_preview_of_a_converted_part(tmp_path):
+    """Issue 13 item 14: the preview of a ``convert`` result is framed on the converted
+    faces (the kept ones drawn grey around them, not striped), the legend sits above the
+    panels, input points are thinned to one per few pixels, and the translucent offset
+    leaves the zebra stripes of the base untouched."""
+    pytest.importorskip("OCP")
+    from dataclasses import replace
+
+    from lnsurf_cad.preview.render import render_scene
+    from lnsurf_cad.preview.step_source import scene_from_step
+
+    ball = os.path.join(os.path.dirname(HERE), "samples", "occ", "Ball.brep")
+    out = tmp_path / "ball.step"
+    assert main(["convert", ball, "-o", str(out), "--tol", "0.01", "--faces", "0,2,14,15",
+                 "--offset", "0.5", "-q"]) == 0
+    scene = scene_from_step(out)
+    assert scene.context is not None and len(scene.context) == 2  # the kept faces
+    kept = np.isin(scene.base.patch, scene.context)
+    ln_pts = scene.base.points[np.unique(scene.base.tris[~kept])]
+    assert scene.focus is not None and len(scene.focus) == len(ln_pts)
+    pv = render_scene(scene, **SMALL)
+    img = _image(pv.png)
+    H, W = img.shape[:2]
+    panel = img[int(0.09 * H):int(0.89 * H), int(0.01 * W):int(0.455 * W)]
+    dark = panel.max(axis=2) < 0.25  # black stripes: LN faces only (kept ones are grey)
+    rows, cols = np.nonzero(dark)
+    assert dark.sum() > 500
+    # framed on the converted faces: their stripes span most of the panel
+    assert max((rows.max() - rows.min()) / panel.shape[0],
+               (cols.max() - cols.min()) / panel.shape[1]) > 0.7
+    # the legend is above the panels: the offset's legend patch in the top band only
+    orange = (np.abs(img[..., 0] - 0.99) < 0.08) & (np.abs(img[..., 1] - 0.75) < 0.12) & (
+        img[..., 2] < 0.6)
+    top = orange[: int(0.06 * H)].sum()
+    assert top > 10
+    assert any("input points marked (at most one per" in n for n in pv.notes)
+    # the offset does not tint the base: the zebra of the base alone is the same image
+    # there, apart from the offset's outline drawn over it
+    alone = _image(render_scene(replace(scene, offsets=[], curves=[
+        c for c in scene.curves if c.style != "offset"]), view=pv.view, **SMALL).png)
+    alone_panel = alone[int(0.09 * H):int(0.89 * H), int(0.01 * W):int(0.455 * W)]
+    striped = alone_panel.max(axis=2) < 0.25
+    same = np.abs(panel - alone_panel).max(axis=2) < 0.02
+    assert same[striped].mean() > 0.9

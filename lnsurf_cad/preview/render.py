@@ -24,6 +24,7 @@ OFFSET_COLOURS = [(0.95, 0.45, 0.10), (0.15, 0.55, 0.95), (0.25, 0.75, 0.30),
 EDGE_COLOUR = (0.05, 0.55, 0.95)
 POINT_COLOUR = (1.0, 0.3, 0.3)
 MAX_MARKERS = 1500
+MARKER_CELL = 9  # at most one input-point marker per cell of this many pixels
 CURVATURE_KINDS = ("gauss", "mean")
 
 
@@ -86,6 +87,15 @@ class _Frame:
         px = (xy[..., 0] - self.centre[0]) * self.scale + self.w / 2
         py = (self.centre[1] - xy[..., 1]) * self.scale + self.h / 2
         return np.stack([px, py], axis=-1), z
+
+
+def _thin(pix: np.ndarray, cell: float) -> np.ndarray:
+    """The first of the points (n, 2) in every cell × cell pixel square."""
+    if not len(pix):
+        return pix
+    key = np.floor(pix / cell).astype(np.int64)
+    _, first = np.unique(key[:, 0] * 1_000_003 + key[:, 1], return_index=True)
+    return pix[np.sort(first)]
 
 
 def _neighbour_min(z: np.ndarray) -> np.ndarray:
@@ -257,9 +267,11 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
     def finite(p):
         return p[np.all(np.isfinite(p), axis=1)]
 
-    # ---- zebra panel: base + translucent offsets, framed on all of them
-    frame = _Frame(view, finite(np.concatenate([base.points] + [o.points for o in scene.offsets])),
-                   rw, rh)
+    # ---- zebra panel: base + translucent offsets, framed on all of them (on the focus:
+    # the converted faces of a converted part)
+    focus = None if scene.focus is None or not len(scene.focus) else finite(scene.focus)
+    frame = _Frame(view, focus if focus is not None else finite(
+        np.concatenate([base.points] + [o.points for o in scene.offsets])), rw, rh)
     xy, z = frame.pixels(base.points)
     rb = rasterize(xy, z, base.tris, rw, rh)
     ib = rb.index
@@ -270,6 +282,11 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
     front = (n @ view.eye) >= 0
     zimg = np.ones((rh * rw, 3))
     zimg[ib] = _shaded_zebra(ph_b, front, lam)
+    grey = np.zeros(len(ib), dtype=bool)
+    if scene.context is not None and len(scene.context):
+        # kept faces: context only, plain grey (no stripes, not scored)
+        grey = np.isin(base.patch[rb.tri.reshape(-1)[ib]], scene.context)
+        zimg[ib[grey]] = (0.72 + 0.22 * lam[grey])[:, None] * np.array([0.86, 0.86, 0.84])
     if (~front).sum() > 0.01 * max(len(ib), 1):
         notes.append("blue-tinted stripes: back side of the surface (normals facing away)")
     off_legend, off_rasters = [], []
@@ -283,7 +300,10 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
         on = ro.sample(layer.normals, layer.tris)
         on /= np.maximum(np.linalg.norm(on, axis=1, keepdims=True), 1e-300)
         shade = (0.55 + 0.45 * np.abs(on @ light_dir))[:, None] * col
-        alpha = np.where(ro.depth.reshape(-1)[io_] > zb_flat[io_], 0.30, 0.14)[:, None]
+        # tinted only where no base is drawn: over the base the stripes stay clean (a
+        # translucent layer in front or behind greys them out); the offset's outline
+        # (solid where visible, dashed where hidden) shows where it lies there
+        alpha = np.where(np.isfinite(zb_flat[io_]), 0.0, 0.30)[:, None]
         zimg[io_] = zimg[io_] * (1 - alpha) + shade * alpha
         off_legend.append((layer.name, tuple(col)))
 
@@ -293,13 +313,13 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
     patch_img[ib] = base.patch[rb.tri.reshape(-1)[ib]]
     npatch = int(base.patch.max()) + 1 if len(base.patch) else 1
     scored = np.zeros(rh * rw, dtype=bool)
-    scored[ib] = ~stripe_singular(n, view, zebra)
+    scored[ib] = ~stripe_singular(n, view, zebra) & ~grey
     score = _stripe_break(phase_img.reshape(rh, rw), patch_img.reshape(rh, rw),
                           scored.reshape(rh, rw), scene.adjacent, npatch)
 
     # ---- curvature panel: the base alone, framed on itself
     if scene.offsets:
-        cframe = _Frame(view, finite(base.points), rw, rh)
+        cframe = _Frame(view, focus if focus is not None else finite(base.points), rw, rh)
         cxy, cz = cframe.pixels(base.points)
         rc = rasterize(cxy, cz, base.tris, rw, rh)
         cn = rc.sample(base.normals, base.tris)
@@ -409,16 +429,21 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
     step = 1
     if len(pts) > MAX_MARKERS:
         step = int(np.ceil(len(pts) / MAX_MARKERS))
-        notes.append(f"1 in {step} of the {len(pts)} input points marked")
     if len(pts):
         p = pts[::step]
         msize = 9 if len(p) < 400 else 4
+        shown = []
         for (ax, fr, zm), kw in zip(panels, (
                 dict(s=msize, c=[POINT_COLOUR], edgecolors="k", linewidths=0.3),
                 dict(s=msize * 0.6, c="k", linewidths=0)), strict=True):
             vis = _visible(fr, zm, p, tol(fr))
             pix, _ = fr.pixels(p[vis])
-            ax.scatter(pix[:, 0] / ss, pix[:, 1] / ss, zorder=5, **kw)
+            pix = _thin(pix / ss, MARKER_CELL)
+            shown.append((len(pix), int(vis.sum())))
+            ax.scatter(pix[:, 0], pix[:, 1], zorder=5, **kw)
+        if step > 1 or shown[0][0] < shown[0][1]:
+            notes.append(f"{shown[0][0]} of the {len(pts)} input points marked (at most one per "
+                         f"{MARKER_CELL} pixels, so that the surface stays visible)")
 
     handles = []
     if len(pts):
@@ -432,8 +457,9 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
     if len(scene.flagged):
         handles.append(Line2D([], [], color="red", lw=1.5,
                               label=f"flagged elements ({len(scene.flagged)})"))
-    if handles:
-        ax1.legend(handles=handles, loc="lower left", fontsize=8, framealpha=0.85)
+    if handles:  # above the panels, off the geometry
+        fig.legend(handles=handles, loc="upper right", bbox_to_anchor=(0.995, 0.995),
+                   ncol=len(handles), fontsize=8, frameon=False)
     fig.text(0.01, 0.975, scene.title, fontsize=11, va="top", ha="left", weight="bold")
     seconds = time.perf_counter() - t0
     foot = notes + [f"stripe break measured in the image: {score:.3f} stripe widths at the "

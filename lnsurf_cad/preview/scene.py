@@ -70,6 +70,10 @@ class Scene:
             stripe-break score), or None (then neighbouring pixels of different patches
             count as adjacent where their depths agree).
         size: model size (bounding-box diagonal) used for tolerances.
+        context: ``base.patch`` ids drawn as context only (grey, no stripes, not
+            scored): the faces a ``convert`` kept as they were; None: none.
+        focus: (M, 3) points the view is framed on (the converted faces of a converted
+            part), or None (everything).
     """
 
     title: str
@@ -81,6 +85,8 @@ class Scene:
     notes: list[str] = field(default_factory=list)
     adjacent: np.ndarray | None = None
     size: float = 1.0
+    context: np.ndarray | None = None
+    focus: np.ndarray | None = None
 
 
 def _unit(x):

@@ -336,16 +336,52 @@ def _scene(path, base: _Body, rest: list[_Body], size: float, title: str, second
         if len(ob):
             curves.append(Curves(ob, "offset", layer=i))
     pts, centres = mesh_points(base.topo)
+    context, focus = _converted_part(base)
+    if context is not None:
+        pts = pts[_near(pts, focus, 1e-7 * size)]  # points of the kept faces: not data
     notes = [f"from STEP via OCCT: {base.topo.n_faces} faces of '{base.name}' tessellated by "
              f"BRepMesh ({base.layer.n_triangles} triangles), normals and curvature from "
              "BRepLProp_SLProps",
              "element status is not stored in STEP: flagged elements cannot be shown"]
     if centres:
         notes.append("points: B-rep vertices except element centres (vertices of 3 faces)")
+    if context is not None:
+        notes.append(f"converted part: view framed on its {base.topo.n_faces - len(context)} "
+                     f"LN faces; the {len(context)} faces kept as they were drawn grey")
     notes.append(f"read and tessellated in {seconds:.1f} s")
     return Scene(title=title or str(path), base=base.layer, offsets=[b.layer for b in rest],
                  curves=curves, points=pts, notes=notes, adjacent=base.topo.adjacency(),
-                 size=size)
+                 size=size, context=context, focus=focus)
+
+
+def _converted_part(base: _Body):
+    """(kept face ids, points of the LN faces) of a base body made by ``convert`` -- LN
+    faces (quartic Bézier patches, degree (4, 4)) beside faces of other kinds -- or
+    (None, None)."""
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.GeomAbs import GeomAbs_BSplineSurface
+
+    ln = np.zeros(base.topo.n_faces, dtype=bool)
+    for i, face in enumerate(base.topo.faces):
+        ad = BRepAdaptor_Surface(face)
+        ln[i] = (ad.GetType() == GeomAbs_BSplineSurface and ad.UDegree() == 4
+                 and ad.VDegree() == 4)
+    if ln.all() or not ln.any():
+        return None, None
+    layer = base.layer
+    on_ln = ln[layer.patch]
+    focus = layer.points[np.unique(layer.tris[on_ln])]
+    return np.nonzero(~ln)[0], focus
+
+
+def _near(points: np.ndarray, targets: np.ndarray, tol: float) -> np.ndarray:
+    """(n,) points within ``tol`` of one of ``targets``."""
+    from scipy.spatial import cKDTree
+
+    if not len(points) or not len(targets):
+        return np.zeros(len(points), dtype=bool)
+    d, _ = cKDTree(targets).query(points, k=1)
+    return d <= max(tol, 1e-300)
 
 
 def scene_from_step(path, title: str = "") -> Scene:
