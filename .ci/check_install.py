@@ -6,7 +6,8 @@ broke `import cadquery`).
 The commands are read from the README's first two ```bash blocks; the `apt-get` part and
 the test run are left out (the main CI step runs the tests), the first command's main
 job is run as written.  After each command: one `cadquery-ocp*` distribution, and
-cadquery, build123d and OCP's VTK bindings import.  Usage: python3 .ci/check_install.py [--order 12|21 ...]
+cadquery, build123d and OCP's VTK bindings import.
+Usage: python3 .ci/check_install.py [--order 12|21 ...]
 """
 
 from __future__ import annotations
