@@ -115,6 +115,7 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
         "approximate_faces_above_tol_regular": above_regular,
         "offset_tol": float(offset_tol),
         "self_intersecting_elements": int(len(si)),
+        "closer_than_d_elements": int(len(off.global_overlaps())),
         "pieces": int(pieces),
         "open_edges": int(len(desc.boundary_edges)),
         "backward_error": None if not back or back[0] is None else float(back[0]),
@@ -183,6 +184,10 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
                 approx += (f" (where the offset is regular: max error "
                            f"{o['approximation_error_regular']:.1e} x size, "
                            f"{o['approximate_faces_above_tol_regular']} face(s) above)")
+        if o.get("closer_than_d_elements"):
+            warn += (f", WARNING: comes closer than |d| to the surface at "
+                     f"{o['closer_than_d_elements']} element(s) (the surface bends back "
+                     "within |d|: global self-intersection, trim the tool-centre surface)")
         opened = (f"; {o['pieces']} pieces, open along creases" if o["pieces"] > 1 else "")
         out.append(f"  offset {o['distance']:<+8g} exact on {100 * o['exact_area_share']:.1f}% "
                    f"of the area (forward error {o['forward_error']:.1e} x size{bks}){approx}"

@@ -613,3 +613,12 @@ def test_convert_progress_and_face_index(capsys):
     assert res.faces[0].converted
     err = capsys.readouterr().err  # tqdm writes to stderr (the bar is cleared at the end)
     assert "%" in err
+
+
+def test_time_limit_stops_after_the_round_in_progress():
+    """--time-limit: a limit already passed stops after the first build (no refinement,
+    no extra repair build); the face is kept with the reason."""
+    res = convert_shape(_ellipsoid_face(), 1e-7, time_limit=1e-9)
+    assert res.rounds == 1 and len(res.history) == 1
+    (face,) = res.faces
+    assert face.status == "kept" and "time limit reached" in face.reason

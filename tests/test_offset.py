@@ -208,3 +208,33 @@ def test_large_inner_offset_self_intersects_but_stays_exact():
     for d in (-17.0, -20.0, -100.0, -1.01 * radius):
         assert len(fam.at(d).self_intersections()) == s.n_elements, d
     assert len(fam.at(3.0).self_intersections()) == 0  # outwards: never
+
+
+def test_offsets_closer_than_d_to_the_surface_are_found():
+    """Issue 13 item 7: an offset that is locally regular (1 − d·κ > 0) can still come
+    closer than |d| to the surface where it bends back (a thin part): a thin ellipsoid
+    (5 × 5 × 1) offset inwards by 0.8 meets the opposite side near the rim.  Every element
+    reported has a proven closer base point (checked here by dense sampling), the middle
+    of the flat sides (remaining thickness > 0.8) is not reported, and clean offsets report
+    nothing."""
+    from scipy.spatial import cKDTree
+
+    from lnsurf_cad.ln.offset import _grid_barycentrics
+
+    V, F, N = icosphere(2, 1.0)
+    ax = np.array([5.0, 5.0, 1.0])
+    V = V * ax
+    N = V / ax**2
+    s = lnsurf_cad.interpolate(mesh(V, F, N / np.linalg.norm(N, axis=1, keepdims=True)))
+    fam = offset_family(s)
+    assert len(fam.at(1.0).global_overlaps()) == 0
+    off = fam.at(-0.8)
+    found = off.global_overlaps()
+    local = off.self_intersections()
+    assert len(set(found) - set(local)) > 0.2 * s.n_elements  # not seen by the local test
+    dense = cKDTree(s.evaluate(_grid_barycentrics(24)).reshape(-1, 3))
+    r, _ = dense.query(off.sample(_grid_barycentrics(4)).reshape(-1, 3))
+    r = r.reshape(s.n_elements, -1).min(axis=1)
+    assert np.all(r[found] < 0.8 + 1e-3)  # proven closer (up to the dense sampling)
+    centre = np.linalg.norm(s.patches[:, 0, 0, :2], axis=1) < 2.0
+    assert centre.any() and not np.isin(np.nonzero(centre)[0], found).any()

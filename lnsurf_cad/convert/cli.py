@@ -212,7 +212,8 @@ def _run(args, src, label, out, times, prog) -> int:
                 fallbacks.append((r.index, how, err))
                 shapes.append(s)
             kept_shapes[descs[-1].name] = shapes
-            offsets.append((d, forward_error(off)[1], len(off.self_intersections()), fallbacks))
+            offsets.append((d, forward_error(off)[1], len(off.self_intersections()), fallbacks,
+                            len(off.global_overlaps())))
             times[f"offset {d:g}"] = time.perf_counter() - t
     prog("STEP", 0.9)
     t = time.perf_counter()
@@ -256,8 +257,12 @@ def _summary(args, label, res, offsets, times, out) -> None:
               f"kept apart (C0 within the tolerance)", file=o)
     for note in res.notes:
         print(f"  note        {note}", file=o)
-    for d, err, si, fallbacks in offsets:
+    for d, err, si, fallbacks, closer in offsets:
         warn = f", WARNING: singular/self-intersecting at {si} element(s)" if si else ""
+        if closer:
+            warn += (f", WARNING: comes closer than |d| to the surface at {closer} element(s) "
+                     "(it bends back within |d|: global self-intersection, trim the "
+                     "tool-centre surface)")
         print(f"  offset {d:<+8g} LN: exact rational (degree 10), forward error {err:.1e}{warn}",
               file=o)
         for idx, how, e in fallbacks:

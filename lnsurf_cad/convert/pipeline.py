@@ -273,9 +273,12 @@ def _triangulate(run: _Run) -> str:
     bad, why = mesh_problems(V, F, N)
     if not bad.any():
         return "ok"
-    # flat or too coarse data: refine there (a few times), else drop those faces
+    # flat or too coarse data: refine there (a few times, and not past the time limit:
+    # each of these rounds triangulates the grown mesh again), else drop those faces
     run.problem_rounds += 1
-    if opt.refine and run.problem_rounds <= 3 and len(F) < opt.max_elements:
+    ahead = 2.0 * (time.perf_counter() - t0)
+    if (opt.refine and run.problem_rounds <= 3 and len(F) < opt.max_elements
+            and not run.out_of_time(ahead)):
         cm.refine({int(t): 1 for t in np.nonzero(bad)[0]})
     else:
         for t in np.nonzero(bad)[0]:
@@ -401,7 +404,9 @@ def _repair_last(run: _Run) -> None:
     """Stopped by a limit with folds left and the repairs not yet on: try them once."""
     surface = run.surface
     run.result.rounds = run.rounds
-    if surface is not None and not run.repair and (surface.status >= 3).any():
+    # (not after the time limit: the repairs cost about a round)
+    if (surface is not None and not run.repair and not run.timed_out
+            and (surface.status >= 3).any()):
         V, F, N, ids, tf, uv = run.arrays
         t0 = time.perf_counter()
         run.mesh, run.surface = _build(V, F, N, True)
@@ -428,7 +433,8 @@ def _decide_faces(run: _Run) -> None:
         if (surface.status[sel] >= 3).any():
             r.status, r.reason = "kept", (
                 f"{int((surface.status[sel] >= 3).sum())} LN element(s) stay folded at "
-                f"{int(sel.sum())} elements")
+                f"{int(sel.sum())} elements" + (" (time limit reached)" if run.timed_out
+                                                else ""))
         elif r.max_deviation > opt.tol or (opt.angle_tol is not None
                                            and r.max_normal_angle > opt.angle_tol):
             lim = " (element limit reached)" if k in run.limit_hit else ""

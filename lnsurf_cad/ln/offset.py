@@ -223,6 +223,90 @@ class LNOffset:
         return np.nonzero(bad.any(axis=(1, 2)))[0]
 
 
+    def global_overlaps(self, level: int = 4, neighbours: int = 6) -> np.ndarray:
+        """Elements whose offset points come closer than |d| to the base surface (a global
+        self-intersection: the surface bends back within |d| -- a thin blade, a narrow
+        groove -- although 1 − d·κ > 0 everywhere, so :meth:`self_intersections` finds
+        nothing).  The offset is still exact (x + d·N̂), but its points there are not at
+        distance |d| from the part: a tool-centre surface needs trimming.
+
+        Every offset point (a level-``level`` grid on every sub-patch) is projected onto
+        the sub-patches whose samples are near it (Gauss–Newton from the nearest samples;
+        from a sample beside its own foot point it returns to that point, at |d|).  An
+        element is reported only where a base point closer than |d| − (1e-9·|d| +
+        1e-11·size) was found, so never without proof; an overlap can be missed only where
+        the projection misses it.
+        """
+        from scipy.spatial import cKDTree
+
+        s = self.family.surface
+        d = abs(float(self.distance))
+        T = s.n_elements
+        if d == 0 or T == 0:
+            return np.zeros(0, dtype=np.int64)
+        rst = _grid_barycentrics(level)
+        M = len(rst)
+        base = s.evaluate(rst).reshape(-1, 3)  # (T·3·M, 3), sample j on patch j // M
+        q = self.sample(rst).reshape(-1, 3)
+        owner = np.arange(3 * T * M) // (3 * M)  # element of each sample / offset point
+        from ..bernstein import idx as _idx
+
+        corners = s.patches.reshape(3 * T, 15, 3)[:, [_idx(4, 4, 0, 0), _idx(4, 0, 4, 0),
+                                                      _idx(4, 0, 0, 4)]]
+        h = np.linalg.norm(corners - corners[:, [1, 2, 0]], axis=2).max(axis=1) / level
+        k = min(neighbours, len(base))
+        r, idx = cKDTree(base).query(q, k=k)
+        r, idx = r.reshape(len(q), k), idx.reshape(len(q), k)
+        margin = 1e-9 * d + 1e-11 * max(s.bbox_diagonal(), 1e-300)
+        close = (r < d - margin).any(axis=1)
+        own = np.arange(len(q))[:, None]  # offset point i comes from base sample i
+        pi, pk = np.nonzero((idx != own) & (r < d + h[idx // M]))
+        if len(pi):
+            j = idx[pi, pk]
+            dist = _project_distance(s.patches.reshape(-1, 15, 3)[j // M], q[pi], rst[j % M])
+            np.logical_or.at(close, pi, dist < d - margin)
+        return np.unique(owner[close])
+
+
+def _project_distance(patches: np.ndarray, points: np.ndarray, rst: np.ndarray,
+                      iterations: int = 8) -> np.ndarray:
+    """Distance from each point (n, 3) to a point of its quartic sub-patch (n, 15, 3)
+    found by Gauss–Newton from ``rst`` (n, 3), kept inside the triangle: an upper bound
+    of the distance to the patch (exact at an interior foot point)."""
+    from ..bernstein import derivative_matrices
+
+    D1, D2, _ = derivative_matrices(4)
+    d1 = np.einsum("ab,pbd->pad", D1, patches)
+    d2 = np.einsum("ab,pbd->pad", D2, patches)
+    e1, e2 = np.array([0.0, -1.0, 1.0]), np.array([1.0, 0.0, -1.0])  # directions of x_1, x_2
+    w = np.asarray(rst, float).copy()
+    best = np.full(len(points), np.inf)
+    for _ in range(iterations + 1):
+        x = np.einsum("pn,pnd->pd", tri_basis(4, w), patches)
+        res = x - points
+        best = np.minimum(best, np.linalg.norm(res, axis=1))
+        B3 = tri_basis(3, w)
+        x1 = np.einsum("pn,pnd->pd", B3, d1)
+        x2 = np.einsum("pn,pnd->pd", B3, d2)
+        a11, a12, a22 = (x1 * x1).sum(1), (x1 * x2).sum(1), (x2 * x2).sum(1)
+        g1, g2 = (x1 * res).sum(1), (x2 * res).sum(1)
+        det = a11 * a22 - a12 * a12
+        ok = np.abs(det) > 1e-300
+        det = np.where(ok, det, 1.0)
+        du = np.where(ok, -(a22 * g1 - a12 * g2) / det, 0.0)
+        dv = np.where(ok, -(a11 * g2 - a12 * g1) / det, 0.0)
+        w = w + du[:, None] * e1 + dv[:, None] * e2
+        w = np.clip(w, 0.0, None)
+        w /= np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+    return best
+
+
+def _grid_barycentrics(n: int) -> np.ndarray:
+    """(M, 3) barycentrics (i, j, k)/n of the level-n grid of a triangle."""
+    return np.array([(i, j, n - i - j) for i in range(n + 1) for j in range(n + 1 - i)],
+                    float) / n
+
+
 def principal_curvatures(patches: np.ndarray, rst: np.ndarray):
     """Principal curvatures (..., 3, M) twice (κ₁ ≤ κ₂) of quartic sub-patches
     (..., 3, 15, 3) at barycentrics rst (M, 3), signed against the derivative normal

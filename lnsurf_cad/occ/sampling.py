@@ -529,18 +529,38 @@ def offset_face_error(face: OccFace, shape, distance: float, n: int = 9) -> floa
 
 
 def distance_to_shape(shape, points: np.ndarray, tol: float = 1e-10) -> np.ndarray:
-    """Distance of each point to the nearest face surface of ``shape`` (each face's
-    surface within its uv bounds, by ``GeomAPI_ProjectPointOnSurf``); inf where no
-    projection exists."""
-    best = np.full(len(points), np.inf)
+    """Distance of each point to the faces of ``shape``, inside their trims.
+
+    Each point is projected onto each face's surface (``GeomAPI_ProjectPointOnSurf``
+    within the face's uv bounds) and the foot point is kept only if it lies inside the
+    face (``BRepTopAdaptor_FClass2d``); where no face has its foot point inside, the
+    distance comes from ``BRepExtrema_DistShapeShape`` (edges and vertices included).
+    Projecting onto the untrimmed surfaces alone underestimates the distance to trimmed
+    faces -- an LN face is a triangle trimmed out of a larger tensor patch: on
+    ec_turbine-A face 29 an exact offset at 1.5 measured 0.21 too close that way.
+    """
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+
+    pts = np.asarray(points, float).reshape(-1, 3)
+    best = np.full(len(pts), np.inf)
     for f in shape_faces(shape):
         a, b, c, d = BRepTools.UVBounds_s(f)
         proj = GeomAPI_ProjectPointOnSurf()
         proj.Init(BRep_Tool.Surface_s(f), a, b, c, d, tol)
-        for i, (x, y, z) in enumerate(np.asarray(points, float).tolist()):
+        cls = BRepTopAdaptor_FClass2d(f, 1e-9 * max(b - a, d - c, 1e-300))
+        for i, (x, y, z) in enumerate(pts.tolist()):
             proj.Perform(gp_Pnt(x, y, z))
-            if proj.NbPoints():
+            if not proj.NbPoints():
+                continue
+            u, v = proj.LowerDistanceParameters()
+            if cls.Perform(gp_Pnt2d(u, v)) in (TopAbs_IN, TopAbs_ON):
                 best[i] = min(best[i], proj.LowerDistance())
+    for i in np.nonzero(~np.isfinite(best))[0].tolist():  # no foot point inside a face
+        ext = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(gp_Pnt(*pts[i])).Vertex(),
+                                         shape)
+        if ext.IsDone() and ext.NbSolution():
+            best[i] = ext.Value()
     return best
 
 
