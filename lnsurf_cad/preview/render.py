@@ -453,13 +453,14 @@ def render_scene(scene: Scene, view: View | None = None, *, width: int = 1500,
         handles.append(Line2D([], [], color=EDGE_COLOUR, lw=0.8, label="patch boundaries"))
     for name, col in off_legend:
         handles.append(Patch(fc=col, ec=col, alpha=0.5,
-                             label=f"{name} (translucent; dashed edge: hidden)"))
+                             label=f"{name} (tinted off the base; edge dashed where hidden)"))
     if len(scene.flagged):
         handles.append(Line2D([], [], color="red", lw=1.5,
                               label=f"flagged elements ({len(scene.flagged)})"))
     if handles:  # above the panels, off the geometry
-        fig.legend(handles=handles, loc="upper right", bbox_to_anchor=(0.995, 0.995),
-                   ncol=len(handles), fontsize=8, frameon=False)
+        fig.legend(handles=handles, loc="upper right", bbox_to_anchor=(0.995, 0.962),
+                   ncol=len(handles), fontsize=7.5, frameon=False, borderaxespad=0.0,
+                   handlelength=1.5, columnspacing=1.2)
     fig.text(0.01, 0.975, scene.title, fontsize=11, va="top", ha="left", weight="bold")
     seconds = time.perf_counter() - t0
     foot = notes + [f"stripe break measured in the image: {score:.3f} stripe widths at the "
