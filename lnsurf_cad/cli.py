@@ -241,6 +241,7 @@ def _interpolate(args) -> int:
             for d in args.solid:
                 sd = thick_solid_description(surface, d, name=f"solid {d:g}")
                 solids.append({"thickness": d, "name": sd.name, "faces": sd.n_faces,
+                               "shells": int(sd.face_components()[1]),
                                "volume": steiner_volume(surface, d)})
                 bodies.append(sd)
             times["solids"] = time.perf_counter() - t

@@ -512,9 +512,33 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         starts = np.array([0, len(face_ids)])
         shell_refs = [p + 11]
         piece_closed = [closed]
-    # a solid (closed shell, faces outwards): MANIFOLD_SOLID_BREP in an advanced B-rep
-    solid = bool(getattr(desc, "solid", False)) and n_pieces == 1 and closed and extra is None
-    rep_kind = ("ADVANCED_BREP_SHAPE_REPRESENTATION" if solid
+    # a solid (closed shell, faces outwards): MANIFOLD_SOLID_BREP in an advanced B-rep;
+    # several closed shells (a hollow thick solid): BREP_WITH_VOIDS, the largest outside
+    is_solid = bool(getattr(desc, "solid", False)) and extra is None
+    solid = is_solid and n_pieces == 1 and closed
+    hollow = is_solid and n_pieces > 1 and all(piece_closed)
+    solid_item = ""
+    # A void's shell is an ORIENTED_CLOSED_SHELL with orientation .F. of a closed shell
+    # whose faces point away from the void (ISO 10303-42 brep_with_voids, as OCCT writes
+    # it): our faces there point into the void (out of the material), so they are written
+    # with same_sense .F. and their bounds reversed.
+    void_face = np.zeros(len(label), dtype=bool)
+    if solid:
+        solid_item = f"#{p + 10}=MANIFOLD_SOLID_BREP('{name}',#{p + 11});"
+    elif hollow:
+        ev = np.asarray(desc.edge_vertices)[kept_edges]
+        vx = np.asarray(desc.vertices, float)
+        diag = [float(np.ptp(vx[ev[edge_piece == i].ravel()], axis=0).max())
+                for i in range(n_pieces)]
+        outer = int(np.argmax(diag))
+        voids = [r for i, r in enumerate(shell_refs) if i != outer]
+        void_face = label != outer  # written reversed (below)
+        oriented = ids.take(len(voids))
+        solid_item = (f"#{p + 10}=BREP_WITH_VOIDS('{name}',#{shell_refs[outer]},("
+                      + ",".join(f"#{oriented + k}" for k in range(len(voids))) + "));\n"
+                      + "\n".join(f"#{oriented + k}=ORIENTED_CLOSED_SHELL('',*,#{r},.F.);"
+                                   for k, r in enumerate(voids)))
+    rep_kind = ("ADVANCED_BREP_SHAPE_REPRESENTATION" if solid or hollow
                 else "MANIFOLD_SURFACE_SHAPE_REPRESENTATION")
     head = [
         f"#{p}=PRODUCT('{name}','{name}','',(#{ctx_ids['product']}));",
@@ -527,7 +551,7 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         f"#{p + 7}=CARTESIAN_POINT('',(0.,0.,0.));",
         f"#{p + 8}=DIRECTION('',(0.,0.,1.));",
         f"#{p + 9}=DIRECTION('',(1.,0.,0.));",
-        (f"#{p + 10}=MANIFOLD_SOLID_BREP('{name}',#{p + 11});" if solid else
+        (solid_item if solid or hollow else
          f"#{p + 10}=SHELL_BASED_SURFACE_MODEL('',("
          + ",".join(f"#{r}" for r in shell_refs)
          + ("" if extra is None else f",#{x_shell}") + "));"),
@@ -620,11 +644,13 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         _const(b",.T.);\n", hi - lo)])
 
     # --- faces --------------------------------------------------------------------------
+    first = 0
     for blk, (le, fw, cnt, uv), b in zip(desc.blocks, loops, blocks_ids, strict=True):
-        _write_block(f, blk, le, fw, cnt, b, ec)
+        _write_block(f, blk, le, fw, cnt, b, ec, void_face[first:first + blk.n_faces])
         _write_pcurves(f, le, cnt, uv, b, p + 15)
+        first += blk.n_faces
     if planar:
-        _write_planar(f, desc, planar, kept_edges, pl_ids, ec, p + 15)
+        _write_planar(f, desc, planar, kept_edges, pl_ids, ec, p + 15, void_face[first:])
     if extra is not None:
         text, faces = extra.render(x_first)
         refs = ",".join(f"#{i}" for i in faces)
@@ -632,7 +658,7 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
 
 
 def _write_planar(f: _Out, desc: ShellDescription, planar, kept_edges, ids: dict, ec: int,
-                  ctx2d: int) -> None:
+                  ctx2d: int, reversed_faces: np.ndarray | None = None) -> None:
     """PLANE faces with their bounds and the exact pcurves of their edges (the 3D poles in
     plane coordinates).  They are few: plain text building."""
     k = desc.edge_degree
@@ -681,10 +707,12 @@ def _write_planar(f: _Out, desc: ShellDescription, planar, kept_edges, ids: dict
             loop = ids["loop"] + 2 * li
             out.append(f"#{loop}=EDGE_LOOP('',({','.join(oes)}));")
             kind = "FACE_OUTER_BOUND" if m == 0 else "FACE_BOUND"
-            out.append(f"#{loop + 1}={kind}('',#{loop},.T.);")
+            sense = ".F." if reversed_faces is not None and reversed_faces[j] else ".T."
+            out.append(f"#{loop + 1}={kind}('',#{loop},{sense});")
             bounds.append(f"#{loop + 1}")
             li += 1
-        out.append(f"#{ids['face'] + j}=ADVANCED_FACE('',({','.join(bounds)}),#{pid},.T.);")
+        sense = ".F." if reversed_faces is not None and reversed_faces[j] else ".T."
+        out.append(f"#{ids['face'] + j}=ADVANCED_FACE('',({','.join(bounds)}),#{pid},{sense});")
     f.write(("\n".join(out) + "\n").encode("ascii"))
 
 
@@ -752,7 +780,7 @@ def _knot_text(knots: np.ndarray, mults: np.ndarray) -> tuple[str, str]:
 
 
 def _write_block(f: _Out, blk: FaceBlock, le: np.ndarray, fw: np.ndarray, cnt: np.ndarray,
-                 b: dict[str, int], ec: int) -> None:
+                 b: dict[str, int], ec: int, reversed_faces: np.ndarray | None = None) -> None:
     lay = blk.layout
     F, nu, nv = blk.poles.shape[:3]
     if nu != int(np.sum(lay.mults_u)) - lay.degree_u - 1 or \
@@ -817,10 +845,16 @@ def _write_block(f: _Out, blk: FaceBlock, le: np.ndarray, fw: np.ndarray, cnt: n
                 _const(b"=EDGE_LOOP('',(", n), body, _const(b"));\n", n)]
 
     _emit(f, F, edge_loops)
+    rev = np.zeros(F, bool) if reversed_faces is None else np.asarray(reversed_faces, bool)
+
+    def face_sense(lo: int, hi: int) -> np.ndarray:
+        return np.where(rev[lo:hi, None], np.frombuffer(b",.F.);\n", np.uint8),
+                        np.frombuffer(b",.T.);\n", np.uint8))
+
     _emit(f, F, lambda lo, hi: [
         _const(b"#", hi - lo), _int_field(b["bound"] + np.arange(lo, hi)),
         _const(b"=FACE_OUTER_BOUND('',#", hi - lo), _int_field(b["loop"] + np.arange(lo, hi)),
-        _const(b",.T.);\n", hi - lo)])
+        face_sense(lo, hi)])
     names = _name_field(blk.names) if blk.names is not None else None
     _emit(f, F, lambda lo, hi: [
         _const(b"#", hi - lo), _int_field(b["face"] + np.arange(lo, hi)),
@@ -828,7 +862,7 @@ def _write_block(f: _Out, blk: FaceBlock, le: np.ndarray, fw: np.ndarray, cnt: n
         + ([names[lo:hi]] if names is not None else [])
         + [_const(b"',(#", hi - lo), _int_field(b["bound"] + np.arange(lo, hi)),
            _const(b"),#", hi - lo), _int_field(b["srf"] + np.arange(lo, hi)),
-           _const(b",.T.);\n", hi - lo)])
+           face_sense(lo, hi)])
 
 
 def _name_field(names) -> np.ndarray:

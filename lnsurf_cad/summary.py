@@ -194,7 +194,9 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
                    f"{opened}{warn}")
     for so in figs.get("solids", ()):
         rel = abs(so["occt_volume"] - so["volume"]) / max(abs(so["volume"]), 1e-300)
-        out.append(f"  solid {so['thickness']:<+9g}{so['faces']} faces, closed, "
+        shells = so.get("shells", 1)
+        kind = "closed" if shells == 1 else f"hollow ({shells} closed shells)"
+        out.append(f"  solid {so['thickness']:<+9g}{so['faces']} faces, {kind}, "
                    f"{'valid' if so['valid'] else 'NOT VALID'} (BRepCheck), volume "
                    f"{so['volume']:.10g} (Steiner formula; OCCT's {so['occt_volume']:.10g}, "
                    f"relative difference {rel:.1e})")

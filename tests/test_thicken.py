@@ -100,14 +100,11 @@ def test_thick_solid_in_cadquery_build123d_and_step(tmp_path):
 
 
 def test_thick_solid_refusals(tmp_path):
-    """One-line refusals: an offset that self-intersects, a closed surface, creases."""
+    """One-line refusals: an offset that self-intersects, creases."""
     V, F, N = ellipsoid_patch(8)
     s = lnsurf_cad.interpolate(mesh(V, F, N))
     with pytest.raises(ConstructionError, match="self-intersects"):
         s.thicken(-5.0)  # beyond the smallest radius of curvature (1.63)
-    V, F, N = icosphere(1, 3.0)
-    with pytest.raises(ConstructionError, match="closed"):
-        lnsurf_cad.interpolate(mesh(V, F, N)).thicken(0.2)
     # fuze.obj without its normals: edges above the crease angle become creases
     bare = without_normals(os.path.join(SAMPLES, "real", "fuze.obj"), tmp_path / "bare.obj")
     fuze = lnsurf_cad.interpolate(lnsurf_cad.read_mesh(bare))
@@ -133,3 +130,50 @@ def test_cli_solid_option(tmp_path, capsys):
     assert main(["interpolate", src, "-o", str(bad), "--solid", "-5"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "self-intersects" in err and not bad.exists()
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_closed_surface_gives_a_hollow_solid(tmp_path, sign):
+    """The thick solid of a closed surface: the outer shell and the void's (offset outside
+    for d > 0, inside for d < 0).  OCCT: one valid solid with two shells; CadQuery and
+    build123d solids; STEP BREP_WITH_VOIDS (native writer, the void as an
+    ORIENTED_CLOSED_SHELL .F. of faces pointing away from it, as OCCT writes it) and
+    OCCT's writer, read back valid; the volume is Steiner's to 1e-9 throughout."""
+    import build123d as bd
+    import cadquery as cq
+    from OCP.TopAbs import TopAbs_SHELL
+    from OCP.TopExp import TopExp_Explorer
+
+    from lnsurf_cad.occ import to_build123d, to_cadquery
+    from lnsurf_cad.step_writer import write_step_native
+
+    V, F, N = icosphere(2, 3.0)
+    s = lnsurf_cad.interpolate(mesh(V, F, N, random_similarity(5, (0.1, 10))))
+    d = sign * 0.05 * s.bbox_diagonal()
+    desc = s.thicken(d)
+    assert desc.solid and desc.is_closed and desc.face_components()[1] == 2
+    assert desc.n_faces == 2 * 3 * s.n_elements  # no walls
+    exact = steiner_volume(s, d)
+    solid = build_shell(desc)
+
+    def n_shells(shape):
+        ex, n = TopExp_Explorer(shape, TopAbs_SHELL), 0
+        while ex.More():
+            n, _ = n + 1, ex.Next()
+        return n
+
+    volume, valid = solid_volume(solid)
+    assert solid.ShapeType() == TopAbs_SOLID and valid and n_shells(solid) == 2
+    assert abs(volume - exact) <= 1e-9 * exact
+    c, b = to_cadquery(solid), to_build123d(solid)
+    assert isinstance(c, cq.Solid) and c.isValid() and abs(c.Volume() - exact) <= 1e-9 * exact
+    assert isinstance(b, bd.Solid) and b.is_valid and abs(b.volume - exact) <= 1e-9 * exact
+    native, occt = tmp_path / "native.step", tmp_path / "occt.step"
+    write_step_native([desc], native)
+    text = native.read_text()
+    assert "BREP_WITH_VOIDS" in text and "ORIENTED_CLOSED_SHELL('',*," in text
+    write_step([(desc.name, solid)], occt)
+    for path, rel in ((native, 1e-12), (occt, 1e-9)):
+        so = dict(read_step(path))[desc.name]
+        assert so.ShapeType() == TopAbs_SOLID and BRepCheck_Analyzer(so).IsValid()
+        assert n_shells(so) == 2 and abs(solid_volume(so)[0] - exact) <= rel * exact

@@ -22,10 +22,11 @@ Boundary edges of planar elements keep their cubic and the wall is the translati
 with straight rulings (as approximate as that offset).
 
 Every edge of the solid is written at degree 10 (the base's quartics elevated), so one
-shell description holds it; it is flagged ``solid`` for the writers.  Not supported yet
-(refused in one line): closed surfaces (the solid would be hollow: two shells), creases
-(the two sides' offsets leave a gap there), and offsets that self-intersect
-(1 − d·κ ≤ 0 somewhere, :meth:`.offset.LNOffset.self_intersections`).
+shell description holds it; it is flagged ``solid`` for the writers.  A closed surface
+gives a hollow solid: its two closed shells (base and offset, no walls), the inner one
+bounding the void (OCCT: one solid with two shells; STEP: BREP_WITH_VOIDS).  Not supported
+yet (refused in one line): creases (the two sides' offsets leave a gap there), and offsets
+that self-intersect (1 − d·κ ≤ 0 somewhere, :meth:`.offset.LNOffset.self_intersections`).
 """
 
 from __future__ import annotations
@@ -69,8 +70,7 @@ def thick_solid_description(surface, distance: float, name: str | None = None
     base = surface.to_shell_description("base")
     offd = off.to_shell_description("offset")
     if len(base.boundary_edges) == 0:
-        raise ConstructionError("the surface is closed: its thick solid would be hollow "
-                                "(two shells), not supported yet")
+        return _hollow_solid(base, offd, d, nm)
 
     # --- boundary edges: base edge id, offset edge id, element, sub-patch ------------------
     ev_b = base.edge_vertices[base.boundary_edges]
@@ -169,6 +169,47 @@ def thick_solid_description(surface, distance: float, name: str | None = None
     if not (uses == 2).all():
         raise ConstructionError("thick solid: the shell is not closed (an edge is used "
                                 f"{int(uses.min())} or {int(uses.max())} times)")
+    return out
+
+
+def _hollow_solid(base, offd, d: float, name: str) -> ShellDescription:
+    """The solid between a closed surface and its offset: two closed shells, no walls.
+    Every face points out of the material: for d > 0 (outwards, with outward normals)
+    the offset is the outer shell and the base, reversed, bounds the void; for d < 0 the
+    base is the outer shell and the reversed offset the void's."""
+    from ..faces import face_edge_uses
+
+    nEb = len(base.edge_vertices)
+    blocks = [_reversed(b) if d > 0 else b for b in base.blocks]
+    blocks += [_reversed(b) if d < 0 else b for b in (_shift(b, nEb) for b in offd.blocks)]
+    planar = [(_reversed_planar(pf) if d > 0 else pf) for pf in base.planar_faces]
+    planar += [(_reversed_planar(pf) if d < 0 else pf) for pf in
+               (_shift_planar(pf, nEb) for pf in offd.planar_faces)]
+    o_weights = offd.edge_weights if offd.edge_weights is not None else np.ones(
+        offd.edge_poles.shape[:2])
+    degenerate = np.concatenate([
+        np.zeros(nEb, bool) if base.edge_degenerate is None else base.edge_degenerate,
+        np.zeros(len(offd.edge_vertices), bool) if offd.edge_degenerate is None
+        else offd.edge_degenerate])
+    tol = None
+    if offd.edge_tolerance is not None:
+        tol = np.concatenate([np.zeros(nEb), offd.edge_tolerance])
+    desc = ShellDescription(
+        name=name, vertices=np.concatenate([base.vertices, offd.vertices]),
+        edge_vertices=np.concatenate([base.edge_vertices,
+                                      offd.edge_vertices + len(base.vertices)]),
+        edge_poles=np.concatenate([_elevate_to(base.edge_poles, DEG),
+                                   _elevate_to(offd.edge_poles, DEG)]),
+        edge_weights=np.concatenate([np.ones((nEb, DEG + 1)), o_weights]),
+        blocks=tuple(blocks), boundary_edges=np.zeros(0, np.int64),
+        edge_degenerate=degenerate if degenerate.any() else None, edge_tolerance=tol,
+        planar_faces=tuple(planar), solid=True)
+    out = compact(desc)
+    uses = face_edge_uses(out)
+    if out.edge_degenerate is not None:
+        uses = uses[~np.asarray(out.edge_degenerate, bool)]
+    if not (uses == 2).all():
+        raise ConstructionError("thick solid: a shell is not closed")
     return out
 
 

@@ -314,7 +314,8 @@ def build_shell(desc: ShellDescription, tol: float | None = None):
     Returns:
         A ``TopoDS_Shell`` with one face per description face, in block order, sharing
         edges and vertices as described; flagged closed if ``desc.is_closed``.  A
-        description flagged ``solid`` gives the ``TopoDS_Solid`` bounded by that shell.  A
+        description flagged ``solid`` gives the ``TopoDS_Solid`` bounded by that shell (by
+        several: the outer one and the voids' shells, for a hollow thick solid).  A
         description in several connected pieces (an offset whose sides separate along
         creases) gives a ``TopoDS_Compound`` of one shell per piece.
 
@@ -346,14 +347,16 @@ def build_shell(desc: ShellDescription, tol: float | None = None):
             builder.Range(edge, 0.0, 1.0)
         builder.SameRange(edge, True)
         builder.SameParameter(edge, True)
-    if n == 1 and getattr(desc, "solid", False):  # a closed shell bounding a solid
+    if getattr(desc, "solid", False):  # closed shells bounding a solid (with voids)
         from OCP.BRepLib import BRepLib
         from OCP.TopoDS import TopoDS_Solid
 
-        shells[0].Closed(True)
         solid = TopoDS_Solid()
         builder.MakeSolid(solid)
-        builder.Add(solid, shells[0])
+        # the outer shell first (the largest), then the voids' shells
+        for sh in sorted(shells, key=lambda sh: -polyhedral_volume(sh)[1]):
+            sh.Closed(True)
+            builder.Add(solid, sh)
         BRepLib.OrientClosedSolid_s(solid)  # the faces point outwards already; this checks
         return solid
     if n == 1:

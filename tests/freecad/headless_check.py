@@ -414,6 +414,16 @@ def check_synthetic(R, part_builder):
                    "g1_angle_shape": C.g1_angle(solid, 3)[0]}
     if solid.ShapeType != "Solid" or not solid.isValid() or abs(solid.Volume - vol) > 0.01 * vol:
         R.fail(f"closed mesh: solid wrong {R.data['closed']}")
+    # issue 11: the thick solid of a closed surface is hollow (two shells)
+    from lnsurf_cad.ln.thicken import steiner_volume
+
+    hollow = part_builder.shape_from_description(surf.thicken(0.3))
+    exact = steiner_volume(surf, 0.3)
+    R["hollow"] = {"type": hollow.ShapeType, "valid": hollow.isValid(),
+                   "shells": len(hollow.Shells), "volume": hollow.Volume, "steiner": exact}
+    if (hollow.ShapeType != "Solid" or not hollow.isValid() or len(hollow.Shells) != 2
+            or abs(hollow.Volume - exact) > 1e-9 * exact):
+        R.fail(f"hollow thick solid wrong {R.data['hollow']}")
 
 
 def check_placement(R, features, doc):

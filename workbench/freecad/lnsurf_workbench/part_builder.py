@@ -382,6 +382,26 @@ def solid_from_shell(shell, desc=None):
     return solid
 
 
+def hollow_solid(shell, label, pieces: int):
+    """The solid bounded by the closed pieces of ``shell`` (faces in description order,
+    ``label`` their piece): the largest is the outer shell, the others bound voids.  The
+    faces point out of the material already (:mod:`lnsurf_cad.ln.thicken`).
+
+    Raises:
+        ConstructionError: no valid solid results.
+    """
+    faces = shell.Faces
+    shells = [Part.Shell([f for f, lab in zip(faces, label, strict=True) if lab == i])
+              for i in range(pieces)]
+    if not all(sh.isClosed() for sh in shells):
+        raise ConstructionError("cannot make a hollow solid: a shell is not closed")
+    shells.sort(key=lambda sh: -sh.BoundBox.DiagonalLength)
+    solid = Part.makeSolid(Part.makeCompound(shells))
+    if not solid.isValid() or solid.Volume <= 0:
+        raise ConstructionError("the hollow solid bounded by the shells is not valid")
+    return solid
+
+
 def shape_from_description(desc, solid: bool = True, tol: float | None = None,
                            check: bool = True):
     """Shell of ``desc``, or the solid it bounds when closed and ``solid`` is True.
@@ -391,6 +411,9 @@ def shape_from_description(desc, solid: bool = True, tol: float | None = None,
             building it) and raise ConstructionError if FreeCAD finds it invalid.
     """
     shell = shell_from_description(desc, tol)
+    label, pieces = desc.face_components()
+    if solid and desc.is_closed and pieces > 1 and getattr(desc, "solid", False):
+        return hollow_solid(shell, label, pieces)  # checks the solid
     if solid and desc.is_closed:
         return solid_from_shell(shell, desc)  # checks the solid
     if check and not shell.isValid():
