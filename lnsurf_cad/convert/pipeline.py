@@ -166,6 +166,7 @@ class _Run:
         self.fold_rounds = self.problem_rounds = self.rounds = 0
         self.timed_out = False
         self.round_seconds = 0.0  # duration of the last refinement round
+        self.last_build_seconds = 0.0
         self.surface = self.mesh = self.dev = self.cache = None
         self.arrays = None  # (V, F, N, ids, tf, uv) of the last assembled mesh
 
@@ -299,7 +300,8 @@ def _build_round(run: _Run) -> bool:
         run.surface = None
         return False
     finally:
-        run.timings["core"] += time.perf_counter() - t0
+        run.last_build_seconds = time.perf_counter() - t0
+        run.timings["core"] += run.last_build_seconds
     return True
 
 
@@ -404,9 +406,13 @@ def _repair_last(run: _Run) -> None:
     """Stopped by a limit with folds left and the repairs not yet on: try them once."""
     surface = run.surface
     run.result.rounds = run.rounds
-    # (not after the time limit: the repairs cost about a round)
-    if (surface is not None and not run.repair and not run.timed_out
-            and (surface.status >= 3).any()):
+    wanted = surface is not None and not run.repair and (surface.status >= 3).any()
+    # not past the time limit: the repairs cost a few builds (the normal-length search
+    # ran 10+ minutes at 50,000 elements of ec_turbine-A)
+    if wanted and (run.timed_out or run.out_of_time(4 * run.last_build_seconds)):
+        run.timed_out = True
+        wanted = False
+    if wanted:
         V, F, N, ids, tf, uv = run.arrays
         t0 = time.perf_counter()
         run.mesh, run.surface = _build(V, F, N, True)
