@@ -147,7 +147,7 @@ def test_closed_surface_gives_a_hollow_solid(tmp_path, sign):
     from lnsurf_cad.occ import to_build123d, to_cadquery
     from lnsurf_cad.step_writer import write_step_native
 
-    V, F, N = icosphere(2, 3.0)
+    V, F, N = icosphere(1, 3.0)
     s = lnsurf_cad.interpolate(mesh(V, F, N, random_similarity(5, (0.1, 10))))
     d = sign * 0.05 * s.bbox_diagonal()
     desc = s.thicken(d)

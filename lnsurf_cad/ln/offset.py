@@ -223,7 +223,7 @@ class LNOffset:
         return np.nonzero(bad.any(axis=(1, 2)))[0]
 
 
-    def global_overlaps(self, level: int = 4, neighbours: int = 6) -> np.ndarray:
+    def global_overlaps(self, level: int = 3, neighbours: int = 4) -> np.ndarray:
         """Elements whose offset points come closer than |d| to the base surface (a global
         self-intersection: the surface bends back within |d| -- a thin blade, a narrow
         groove -- although 1 − d·κ > 0 everywhere, so :meth:`self_intersections` finds
@@ -231,11 +231,11 @@ class LNOffset:
         distance |d| from the part: a tool-centre surface needs trimming.
 
         Every offset point (a level-``level`` grid on every sub-patch) is projected onto
-        the sub-patches whose samples are near it (Gauss–Newton from the nearest samples;
-        from a sample beside its own foot point it returns to that point, at |d|).  An
-        element is reported only where a base point closer than |d| − (1e-9·|d| +
-        1e-11·size) was found, so never without proof; an overlap can be missed only where
-        the projection misses it.
+        the sub-patches of other elements whose samples are near it (Gauss–Newton from the
+        nearest samples).  An element is reported only where a base point closer than
+        |d| − (1e-9·|d| + 1e-11·size) was found, so never without proof; an overlap can be
+        missed only where the projection misses it.  Elements where the offset is locally
+        singular (:meth:`self_intersections`, reported by that) are left out.
         """
         from scipy.spatial import cKDTree
 
@@ -259,17 +259,24 @@ class LNOffset:
         r, idx = r.reshape(len(q), k), idx.reshape(len(q), k)
         margin = 1e-9 * d + 1e-11 * max(s.bbox_diagonal(), 1e-300)
         close = (r < d - margin).any(axis=1)
-        own = np.arange(len(q))[:, None]  # offset point i comes from base sample i
-        pi, pk = np.nonzero((idx != own) & (r < d + h[idx // M]))
+        # candidates: samples of other elements near enough that their patch may hold a
+        # point closer than |d| (the samples cover a patch within ~0.6 h); within its own
+        # element an offset is regular where 1 − d·κ > 0 (:meth:`self_intersections`)
+        local = self.self_intersections()
+        open_ = ~np.isin(owner, owner[close]) & ~np.isin(owner, local)
+        cand = (owner[idx] != owner[:, None]) & (r < d + 0.6 * h[idx // M]) & open_[:, None]
+        pi, pk = np.nonzero(cand)  # (k columns by distance: the first per patch is nearest)
+        j = idx[pi, pk]
+        _, first = np.unique(pi * (3 * T) + j // M, return_index=True)  # one per patch
+        pi, j = pi[first], j[first]
         if len(pi):
-            j = idx[pi, pk]
             dist = _project_distance(s.patches.reshape(-1, 15, 3)[j // M], q[pi], rst[j % M])
             np.logical_or.at(close, pi, dist < d - margin)
-        return np.unique(owner[close])
+        return np.setdiff1d(np.unique(owner[close]), local)
 
 
 def _project_distance(patches: np.ndarray, points: np.ndarray, rst: np.ndarray,
-                      iterations: int = 8) -> np.ndarray:
+                      iterations: int = 5) -> np.ndarray:
     """Distance from each point (n, 3) to a point of its quartic sub-patch (n, 15, 3)
     found by Gauss–Newton from ``rst`` (n, 3), kept inside the triangle: an upper bound
     of the distance to the patch (exact at an interior foot point)."""
