@@ -325,20 +325,21 @@ def _invalid_faces(path):
     return [i for i, f in enumerate(faces) if not is_valid(f)], len(faces)
 
 
-def test_cli_whole_shell1_every_face_written_is_valid(cli, tmp_path, capsys):
+def test_cli_every_face_written_is_valid(cli, tmp_path, capsys):
     """Issue 13 item 5: ``convert shell1.brep --tol 0.05 --offset 1`` on all 99 faces (all
-    valid in the input).  Two faces of the output failed BRepCheck: a kept face whose
-    edges have tolerances up to 7e-5 in a body written with the LN data's uncertainty
-    (3.7e-6: the reader found gaps in its wire), and OCCT's offset of it (a wire that
-    crosses itself).  Now the body's uncertainty covers the carried faces, and OCCT's
-    offsets that are invalid or whose edges lie further off than --tol are not written:
-    the summary says so, face by face."""
+    valid in the input) wrote 2 invalid faces of 22,486: a kept face whose edges have
+    tolerances up to 7e-5 in a body written with the LN data's uncertainty (3.7e-6: the
+    reader found gaps in its wire), and OCCT's offset of it (a wire that crosses itself).
+    Now the body's uncertainty covers the carried faces, and OCCT's offsets that are
+    invalid or whose edges lie further off than --tol are not written (the summary says
+    so, face by face).  The whole part (2 min) passes, measured; these six faces show both
+    failures on the old code in seconds."""
     out = tmp_path / "s1.step"
     rc = cli(["convert", _data("shell1.brep"), "-o", str(out), "--tol", "0.05",
-              "--offset", "1", "-q"])
+              "--faces", "13,19,27,30,35,40", "--offset", "1", "-q"])
     assert rc == 0
     invalid, n = _invalid_faces(out)
-    assert n > 99 and invalid == []
+    assert n > 2000 and invalid == []
 
 
 def test_cli_invalid_occt_offsets_are_reported_not_written(cli, tmp_path, capsys):
