@@ -142,7 +142,9 @@ class ShellDescription:
         planar_faces: trimmed plane faces (after the blocks' faces).
         solid: the shell is closed and bounds a solid (faces oriented outwards): written
             as a solid (STEP MANIFOLD_SOLID_BREP, an OCCT/FreeCAD solid), e.g. the thick
-            solids of :mod:`lnsurf_cad.ln.thicken`.
+            solids of :mod:`lnsurf_cad.ln.thicken`.  In several closed pieces (a hollow
+            solid), piece 0 of :meth:`face_components` (the one holding the first face)
+            is the outer shell and the others bound voids (STEP BREP_WITH_VOIDS).
     """
 
     name: str

@@ -513,7 +513,7 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
         shell_refs = [p + 11]
         piece_closed = [closed]
     # a solid (closed shell, faces outwards): MANIFOLD_SOLID_BREP in an advanced B-rep;
-    # several closed shells (a hollow thick solid): BREP_WITH_VOIDS, the largest outside
+    # several closed shells (a hollow thick solid): BREP_WITH_VOIDS, piece 0 outside
     is_solid = bool(getattr(desc, "solid", False)) and extra is None
     solid = is_solid and n_pieces == 1 and closed
     hollow = is_solid and n_pieces > 1 and all(piece_closed)
@@ -525,16 +525,11 @@ def _write_body(f: _Out, desc: ShellDescription, ids: _Ids, ctx_ids: dict[str, i
     void_face = np.zeros(len(label), dtype=bool)
     if solid:
         solid_item = f"#{p + 10}=MANIFOLD_SOLID_BREP('{name}',#{p + 11});"
-    elif hollow:
-        ev = np.asarray(desc.edge_vertices)[kept_edges]
-        vx = np.asarray(desc.vertices, float)
-        diag = [float(np.ptp(vx[ev[edge_piece == i].ravel()], axis=0).max())
-                for i in range(n_pieces)]
-        outer = int(np.argmax(diag))
-        voids = [r for i, r in enumerate(shell_refs) if i != outer]
-        void_face = label != outer  # written reversed (below)
+    elif hollow:  # piece 0 is the outer shell (ShellDescription.solid)
+        voids = shell_refs[1:]
+        void_face = label != 0  # written reversed (below)
         oriented = ids.take(len(voids))
-        solid_item = (f"#{p + 10}=BREP_WITH_VOIDS('{name}',#{shell_refs[outer]},("
+        solid_item = (f"#{p + 10}=BREP_WITH_VOIDS('{name}',#{shell_refs[0]},("
                       + ",".join(f"#{oriented + k}" for k in range(len(voids))) + "));\n"
                       + "\n".join(f"#{oriented + k}=ORIENTED_CLOSED_SHELL('',*,#{r},.F.);"
                                    for k, r in enumerate(voids)))

@@ -174,17 +174,22 @@ def thick_solid_description(surface, distance: float, name: str | None = None
 
 def _hollow_solid(base, offd, d: float, name: str) -> ShellDescription:
     """The solid between a closed surface and its offset: two closed shells, no walls.
-    Every face points out of the material: for d > 0 (outwards, with outward normals)
-    the offset is the outer shell and the base, reversed, bounds the void; for d < 0 the
-    base is the outer shell and the reversed offset the void's."""
+    Every face points out of the material (the base reversed for d > 0, the offset for
+    d < 0).  The outer shell -- the larger of the two, the offset for d > 0 with outward
+    normals -- comes first, so that it is piece 0 (``ShellDescription.solid``); the other
+    bounds the void."""
     from ..faces import face_edge_uses
 
     nEb = len(base.edge_vertices)
-    blocks = [_reversed(b) if d > 0 else b for b in base.blocks]
-    blocks += [_reversed(b) if d < 0 else b for b in (_shift(b, nEb) for b in offd.blocks)]
-    planar = [(_reversed_planar(pf) if d > 0 else pf) for pf in base.planar_faces]
-    planar += [(_reversed_planar(pf) if d < 0 else pf) for pf in
-               (_shift_planar(pf, nEb) for pf in offd.planar_faces)]
+    base_blocks = [_reversed(b) if d > 0 else b for b in base.blocks]
+    off_blocks = [_reversed(b) if d < 0 else b for b in (_shift(b, nEb) for b in offd.blocks)]
+    base_planar = [(_reversed_planar(pf) if d > 0 else pf) for pf in base.planar_faces]
+    off_planar = [(_reversed_planar(pf) if d < 0 else pf) for pf in
+                  (_shift_planar(pf, nEb) for pf in offd.planar_faces)]
+    # (base and offset have the same elements: both lists put the outer one first)
+    offset_outside = np.ptp(offd.vertices, axis=0).max() > np.ptp(base.vertices, axis=0).max()
+    blocks = off_blocks + base_blocks if offset_outside else base_blocks + off_blocks
+    planar = off_planar + base_planar if offset_outside else base_planar + off_planar
     o_weights = offd.edge_weights if offd.edge_weights is not None else np.ones(
         offd.edge_poles.shape[:2])
     degenerate = np.concatenate([

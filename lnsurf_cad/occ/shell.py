@@ -353,8 +353,7 @@ def build_shell(desc: ShellDescription, tol: float | None = None):
 
         solid = TopoDS_Solid()
         builder.MakeSolid(solid)
-        # the outer shell first (the largest), then the voids' shells
-        for sh in sorted(shells, key=lambda sh: -polyhedral_volume(sh)[1]):
+        for sh in shells:  # piece 0 is the outer shell, the others bound voids
             sh.Closed(True)
             builder.Add(solid, sh)
         BRepLib.OrientClosedSolid_s(solid)  # the faces point outwards already; this checks

@@ -384,8 +384,9 @@ def solid_from_shell(shell, desc=None):
 
 def hollow_solid(shell, label, pieces: int):
     """The solid bounded by the closed pieces of ``shell`` (faces in description order,
-    ``label`` their piece): the largest is the outer shell, the others bound voids.  The
-    faces point out of the material already (:mod:`lnsurf_cad.ln.thicken`).
+    ``label`` their piece): piece 0 is the outer shell, the others bound voids
+    (``ShellDescription.solid``).  The faces point out of the material already
+    (:mod:`lnsurf_cad.ln.thicken`).
 
     Raises:
         ConstructionError: no valid solid results.
@@ -395,7 +396,6 @@ def hollow_solid(shell, label, pieces: int):
               for i in range(pieces)]
     if not all(sh.isClosed() for sh in shells):
         raise ConstructionError("cannot make a hollow solid: a shell is not closed")
-    shells.sort(key=lambda sh: -sh.BoundBox.DiagonalLength)
     solid = Part.makeSolid(Part.makeCompound(shells))
     if not solid.isValid() or solid.Volume <= 0:
         raise ConstructionError("the hollow solid bounded by the shells is not valid")
