@@ -115,7 +115,7 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
         "approximate_faces_above_tol_regular": above_regular,
         "offset_tol": float(offset_tol),
         "self_intersecting_elements": int(len(si)),
-        "closer_than_d_elements": int(len(off.global_overlaps())),
+        "closer_than_d_elements": int(len(off.global_overlaps(local=si))),
         "pieces": int(pieces),
         "open_edges": int(len(desc.boundary_edges)),
         "backward_error": None if not back or back[0] is None else float(back[0]),

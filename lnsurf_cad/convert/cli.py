@@ -212,8 +212,9 @@ def _run(args, src, label, out, times, prog) -> int:
                 fallbacks.append((r.index, how, err))
                 shapes.append(s)
             kept_shapes[descs[-1].name] = shapes
-            offsets.append((d, forward_error(off)[1], len(off.self_intersections()), fallbacks,
-                            len(off.global_overlaps())))
+            local = off.self_intersections()
+            offsets.append((d, forward_error(off)[1], len(local), fallbacks,
+                            len(off.global_overlaps(local=local))))
             times[f"offset {d:g}"] = time.perf_counter() - t
     prog("STEP", 0.9)
     t = time.perf_counter()

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .source import cell_grid
+
 #: |K|·L² below this counts as parabolic (flat at the scale of the face).
 PARABOLIC_EPS = 1e-6
 
@@ -48,15 +50,10 @@ class CurvatureInfo:
 def classify(face, n: int = 15, eps: float = PARABOLIC_EPS) -> CurvatureInfo:
     """Classify a face source by its Gaussian curvature at an n × n grid inside it and at
     7 points on every border curve."""
-    u0, u1, v0, v1 = face.uv_bounds
-    g = (np.arange(n) + 0.5) / n
-    uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
-    uv = uv.reshape(-1, 2)
+    uv = cell_grid(face.uv_bounds, n)
     inside = face.inside(uv)
     if inside.sum() < 4:  # very thin trimmed face: sample densely
-        g = (np.arange(3 * n) + 0.5) / (3 * n)
-        uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
-        uv = uv.reshape(-1, 2)
+        uv = cell_grid(face.uv_bounds, 3 * n)
         inside = face.inside(uv)
     uv = uv[inside] if inside.any() else uv
     # and on the border (a parabolic border line, like the top circle of a torus half)

@@ -34,6 +34,7 @@ from collections import defaultdict
 import numpy as np
 
 from ..errors import InputError
+from .source import cell_grid
 
 _ANGLE_SAMPLES = 7
 _ROUND = 1e9  # relative rounding of (u, v) for point identity
@@ -76,9 +77,7 @@ class FaceMetric:
 
     def __init__(self, face, n: int = 9, aspect: float = 6.0):
         u0, u1, v0, v1 = face.uv_bounds
-        g = (np.arange(n) + 0.5) / n
-        uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
-        uv = uv.reshape(-1, 2)
+        uv = cell_grid(face.uv_bounds, n)
         inside = face.inside(uv)
         uv_in = uv[inside] if inside.sum() >= 3 else uv
         p, su, sv = face.eval(uv_in)

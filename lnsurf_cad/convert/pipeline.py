@@ -165,8 +165,8 @@ class _Run:
         self.repair = False  # the fold repairs are costly: first let refinement work
         self.fold_rounds = self.problem_rounds = self.rounds = 0
         self.timed_out = False
-        self.round_seconds = 0.0  # duration of the last refinement round
         self.last_build_seconds = 0.0
+        self.final_faces: list[int] = []  # mesh faces converted (:func:`_decide_faces`)
         self.surface = self.mesh = self.dev = self.cache = None
         self.arrays = None  # (V, F, N, ids, tf, uv) of the last assembled mesh
 
@@ -246,9 +246,7 @@ def _refinement_round(run: _Run) -> bool:
     if not _build_round(run):
         return True  # a face was dropped: triangulate again without it
     over, folded, folded_open = _measure_round(run)
-    go_on = _next_refinement(run, over, folded, folded_open, t_round)
-    run.round_seconds = time.perf_counter() - t_round
-    return go_on
+    return _next_refinement(run, over, folded, folded_open, t_round)
 
 
 def _triangulate(run: _Run) -> str:
@@ -431,7 +429,6 @@ def _decide_faces(run: _Run) -> None:
     opt, surface, dev = run.opt, run.surface, run.dev
     tf = run.arrays[4]
     det = _element_det(surface)
-    run.final_faces = []
     for k in run.keep_faces():
         r = run.reports[run.candidates[k]]
         sel = tf == k

@@ -111,6 +111,15 @@ class FaceSource:
         return self.uv_bounds
 
 
+def cell_grid(uv_bounds, n: int) -> np.ndarray:
+    """(n², 2) centres of the n × n cells of the parameter rectangle ``uv_bounds``
+    (u0, u1, v0, v1), u-major: the sample grid of a face before its trim test."""
+    u0, u1, v0, v1 = uv_bounds
+    g = (np.arange(n) + 0.5) / n
+    uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
+    return uv.reshape(-1, 2)
+
+
 def _forms(su, sv, suu, suv, svv):
     n = _unit_rows(np.cross(su, sv))
     first = np.empty((len(su), 2, 2))

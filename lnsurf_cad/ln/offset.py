@@ -24,6 +24,7 @@ from math import comb
 
 import numpy as np
 
+from ..bernstein import idx as bz_idx
 from ..bernstein import multinomials, tri_basis, tri_eval, tri_indices
 from ..bernstein import tri_product as _prod
 from .sphere import spherical_triangle_patches
@@ -223,7 +224,8 @@ class LNOffset:
         return np.nonzero(bad.any(axis=(1, 2)))[0]
 
 
-    def global_overlaps(self, level: int = 3, neighbours: int = 4) -> np.ndarray:
+    def global_overlaps(self, level: int = 3, neighbours: int = 4,
+                        local: np.ndarray | None = None) -> np.ndarray:
         """Elements whose offset points come closer than |d| to the base surface (a global
         self-intersection: the surface bends back within |d| -- a thin blade, a narrow
         groove -- although 1 − d·κ > 0 everywhere, so :meth:`self_intersections` finds
@@ -235,7 +237,8 @@ class LNOffset:
         nearest samples).  An element is reported only where a base point closer than
         |d| − (1e-9·|d| + 1e-11·size) was found, so never without proof; an overlap can be
         missed only where the projection misses it.  Elements where the offset is locally
-        singular (:meth:`self_intersections`, reported by that) are left out.
+        singular (:meth:`self_intersections`, reported by that; pass its result as
+        ``local`` where it is at hand) are left out.
         """
         from scipy.spatial import cKDTree
 
@@ -249,10 +252,8 @@ class LNOffset:
         base = s.evaluate(rst).reshape(-1, 3)  # (T·3·M, 3), sample j on patch j // M
         q = self.sample(rst).reshape(-1, 3)
         owner = np.arange(3 * T * M) // (3 * M)  # element of each sample / offset point
-        from ..bernstein import idx as _idx
-
-        corners = s.patches.reshape(3 * T, 15, 3)[:, [_idx(4, 4, 0, 0), _idx(4, 0, 4, 0),
-                                                      _idx(4, 0, 0, 4)]]
+        corners = s.patches.reshape(3 * T, 15, 3)[:, [bz_idx(4, 4, 0, 0), bz_idx(4, 0, 4, 0),
+                                                      bz_idx(4, 0, 0, 4)]]
         h = np.linalg.norm(corners - corners[:, [1, 2, 0]], axis=2).max(axis=1) / level
         k = min(neighbours, len(base))
         r, idx = cKDTree(base).query(q, k=k)
@@ -262,7 +263,7 @@ class LNOffset:
         # candidates: samples of other elements near enough that their patch may hold a
         # point closer than |d| (the samples cover a patch within ~0.6 h); within its own
         # element an offset is regular where 1 − d·κ > 0 (:meth:`self_intersections`)
-        local = self.self_intersections()
+        local = self.self_intersections() if local is None else np.asarray(local, np.int64)
         open_ = ~np.isin(owner, owner[close]) & ~np.isin(owner, local)
         cand = (owner[idx] != owner[:, None]) & (r < d + 0.6 * h[idx // M]) & open_[:, None]
         pi, pk = np.nonzero(cand)  # (k columns by distance: the first per patch is nearest)

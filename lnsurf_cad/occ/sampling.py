@@ -48,7 +48,7 @@ from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Face, TopoDS_Shape
 from OCP.TopTools import TopTools_IndexedMapOfShape
 
-from lnsurf_cad.convert.source import BoundaryCurve, FaceSource, ShapeSource
+from lnsurf_cad.convert.source import BoundaryCurve, FaceSource, ShapeSource, cell_grid
 from lnsurf_cad.errors import InputError
 
 __all__ = [
@@ -487,11 +487,8 @@ def max_shape_tolerance(shape) -> float:
 def _face_samples(face: OccFace, n: int) -> np.ndarray:
     """(m, 2) parameters inside the face: an n × n grid, refined on narrow faces (where
     no grid point falls inside), else points of its boundary curves."""
-    u0, u1, v0, v1 = face.uv_bounds
     for k in (n, 5 * n, 25 * n):
-        g = (np.arange(k) + 0.5) / k
-        uv = np.stack(np.meshgrid(u0 + (u1 - u0) * g, v0 + (v1 - v0) * g, indexing="ij"), -1)
-        uv = uv.reshape(-1, 2)
+        uv = cell_grid(face.uv_bounds, k)
         uv = uv[face.inside(uv)]
         if len(uv):
             return uv if len(uv) <= n * n else uv[:: len(uv) // (n * n) + 1]

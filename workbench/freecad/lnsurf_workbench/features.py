@@ -500,7 +500,8 @@ class LNOffset(OnLNSurface):
                     "|Distance| exceeds a curvature radius there")
             status.append(note)
             FreeCAD.Console.PrintWarning(f"{obj.Label}: {note}\n")
-        closer = offset.global_overlaps() if hasattr(offset, "global_overlaps") else []
+        closer = (offset.global_overlaps(local=bad) if hasattr(offset, "global_overlaps")
+                  else [])
         if len(closer):
             note = (f"comes closer than |Distance| to the surface at {len(closer)} elements "
                     "(it bends back within |Distance|: trim the tool-centre surface there)")
