@@ -36,7 +36,7 @@ __all__ = [
 
 def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: bool = False,
                 progress=None, curvature_weights: bool = True, merge_grids: bool = True,
-                fallback: bool = True):
+                fallback: bool = True, linnor_split: str = "needed"):
     """Interpolate a mesh's vertices and normals by a G¹ spline surface.
 
     Args:
@@ -52,6 +52,9 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
         merge_grids: (linnor) merge regular quad grids into one B-spline face each.
         fallback: (ln) G¹ fallback elements where LN elements cannot be regular (their
             offsets are approximated); False keeps the paper's scheme only.
+        linnor_split: (linnor) "needed": split facets into cubic pieces where the
+            tangent or interior systems are inconsistent (G¹ to round-off); "none":
+            Peters' one patch per facet; "all": split every facet.
 
     Returns:
         :class:`lnsurf_cad.ln.surface.LNSurface` or
@@ -72,7 +75,7 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
 
         return interpolate_linnor(mesh, curvature_weights=curvature_weights,
                                   merge_grids=merge_grids, allow_folds=allow_folds,
-                                  progress=progress)
+                                  split=linnor_split, progress=progress)
     from .ln.build import interpolate_ln
 
     mesh = clean_mesh(mesh)  # idempotent; meshes built from arrays get cleaned here

@@ -43,6 +43,11 @@ def _parser() -> argparse.ArgumentParser:
                     help="linnor: omega = 1 instead of shape(i, j) (Peters, Section 5)")
     ip.add_argument("--no-merge", action="store_true",
                     help="linnor: keep one face per quad instead of merging regular grids")
+    ip.add_argument("--linnor-split", default="needed", choices=["needed", "none", "all"],
+                    help="linnor: split facets into cubic pieces where the tangent or interior "
+                    "systems are inconsistent, so that the surface is exactly G1 (needed, "
+                    "default); none: Peters' one patch per facet (G1 defect at inconsistent "
+                    "even points, measured and reported); all: split every facet")
     ip.add_argument(
         "--offset", type=float, action="append", default=[], metavar="D",
         help="also write the exact offset at distance D (positive along the normals); "
@@ -222,7 +227,8 @@ def _interpolate(args) -> int:
         surface = interpolate(mesh, method=args.method, repair=not args.no_repair,
                               allow_folds=args.allow_folds, progress=stage,
                               curvature_weights=not args.no_curvature_weights,
-                              merge_grids=not args.no_merge, fallback=not args.no_fallback)
+                              merge_grids=not args.no_merge, fallback=not args.no_fallback,
+                              linnor_split=args.linnor_split)
         times["core"] = time.perf_counter() - t
         bodies = [surface.to_shell_description("base")]
         offsets = []
@@ -357,8 +363,11 @@ def _summary(args, mesh, surface, bodies, offsets, ex, gaps, times, figs=None):
     for note in mesh_notes + tuple(surface.notes):
         print(f"  note        {note}", file=out)
     if args.method == "linnor":
-        print(f"  patches     {surface.n_quads} bicubic, {surface.n_triangles} cubic triangles",
-              file=out)
+        nsq, nst = len(surface.split_quads), len(surface.split_triangles)
+        cut = (f"; split into cubic pieces: {nsq} quad(s), {nst} triangle(s)"
+               if nsq + nst else "")
+        print(f"  patches     {surface.n_quads - nsq} bicubic, {surface.n_triangles - nst} "
+              f"cubic triangles{cut}", file=out)
     else:
         counts = np.bincount(surface.status, minlength=len(STATUS_NAMES))
         status = ", ".join(f"{STATUS_NAMES[k]} {c}" for k, c in enumerate(counts) if c)

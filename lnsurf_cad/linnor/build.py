@@ -16,7 +16,7 @@ Pipeline (vectorised; Python loops only over valences and, for merging, grid row
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from ..errors import ConstructionError, InputError
 from . import tangents as tg
 from .checks import edge_g1, facet_orientation
 from .patches import corner_data, quad_patches, triangle_patches
+from .split import choose_split, left_facets, split_pieces
 from .surface import LinnorSurface
 from .topology import build_topology, facet_halfedges, facets_of, find_grids
 
@@ -56,7 +57,7 @@ def _mean_ring_length(topo, V):
 
 def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: bool = True,
                        strict: bool = False, allow_folds: bool = False,
-                       progress=None) -> LinnorSurface:
+                       split: str = "needed", progress=None) -> LinnorSurface:
     """LINNOR surface through the mesh vertices with the given normals.
 
     Args:
@@ -71,6 +72,11 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
             inconsistent (G¹ then only holds approximately).
         allow_folds: return a surface whose patches fold or cusp (flagged in
             ``quad_orientation`` / ``tri_orientation`` and ``notes``) instead of raising.
+        split: "needed" (default): split the facets needed to make every tangent and
+            interior system consistent into cubic pieces (:mod:`lnsurf_cad.linnor.split`),
+            so that the surface is G¹ to round-off; "none": Peters' one patch per facet
+            (inconsistent systems get least-squares solutions, their G¹ defect is
+            measured and reported); "all": split every facet.
         progress: optional callable(stage: str, fraction: float).
 
     Returns:
@@ -84,6 +90,8 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
             inconsistent system.
     """
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
+    if split not in SPLIT_MODES:
+        raise ValueError(f"split must be one of {SPLIT_MODES}, not {split!r}")
     V = np.ascontiguousarray(mesh.vertices, dtype=float)
     N = np.ascontiguousarray(mesh.normals, dtype=float)
     src = getattr(mesh, "source", "") or ""
@@ -126,41 +134,29 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
     omega = shape if curvature_weights else np.ones(len(shape))
     wh = tg.half_weights(omega)
 
-    # ---- Step 1: tangent constraints
+    # ---- Step 1 (tangent constraints) and Step 2 (interior coefficients), splitting
+    # facets where (4), (6) or (7) is inconsistent (module split)
     report("tangent constraints", 0.1)
-    tangents, resid, deficit, S = tg.solve_tangents(topo, V, N, wh)
     Lm = _mean_ring_length(topo, V)
     Lm_safe = np.where(Lm > 0, Lm, 1.0)
-    vres = resid / Lm_safe
-    vS = S / Lm_safe
+    st = _solve(topo, V, N, wh, split, Lm_safe)
+    tangents, vres, vS = st.tangents, st.vres, st.vS
     bad_v = np.flatnonzero(used & (vres > CONSISTENCY_TOL))
-
-    # ---- boundary cubics and Step 2
+    if st.split.any() and split == "needed":
+        notes.append(_split_note(st))
     report("interior coefficients", 0.5)
     e = topo.edges
     cubics = np.stack([V[e[:, 0]], V[e[:, 0]] + tangents[0::2], V[e[:, 1]] + tangents[1::2],
                        V[e[:, 1]]], axis=1)
-    qh = facet_halfedges(topo.quad_edges, topo.quad_forward)
-    th = facet_halfedges(topo.tri_edges, topo.tri_forward)
-    qn, qp, qwn, qwp = corner_data(tangents, wh, qh)
-    qnets, qres, _ = quad_patches(V[topo.quads], N[topo.quads], qn, qp, qwn, qwp)
-    tn, tp, twn, twp = corner_data(tangents, wh, th)
-    tnets, tres, _ = triangle_patches(V[topo.triangles], N[topo.triangles], tn, tp, twn, twp)
-
-    def facet_size(f):
-        if len(f) == 0:
-            return np.zeros(0)
-        P = V[f]
-        return np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1)
-
-    qres_rel = qres / np.maximum(facet_size(topo.quads), 1e-300)
-    tres_rel = tres / np.maximum(facet_size(topo.triangles), 1e-300)
+    qnets, tnets = st.qnets, st.tnets
+    qres_rel, tres_rel = st.qres_rel, st.tres_rel
 
     # ---- Assumption 1.2 (b): projected facet edges at each corner span less than π
     badly_distributed = _check_distribution(topo, V, N, notes)
 
     report("grids", 0.8)
-    grids = tuple(find_grids(topo)) if merge_grids else ()
+    Q = topo.n_quads
+    grids = tuple(find_grids(topo, exclude=st.split[:Q])) if merge_grids else ()
     surface = LinnorSurface(
         vertices=V, normals=N, quads=topo.quads, triangles=topo.triangles,
         quad_patches=qnets, tri_patches=tnets, edges=topo.edges, edge_cubics=cubics,
@@ -173,6 +169,8 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
         inconsistent_vertices=bad_v, inconsistent_g1=np.zeros(len(bad_v)),
         quad_residual=qres_rel, tri_residual=tres_rel,
         quad_orientation=np.ones(len(topo.quads)), tri_orientation=np.ones(len(topo.triangles)),
+        split_quads=np.flatnonzero(st.split[:Q]), quad_pieces=st.quad_pieces,
+        split_triangles=np.flatnonzero(st.split[Q:]), tri_pieces=st.tri_pieces,
         grids=grids,
         curvature_weights=bool(curvature_weights), merge_grids=bool(merge_grids),
         notes=(),
@@ -221,7 +219,6 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
             raise ConstructionError(msg, elements=bad_v.tolist())
         notes.append(msg)
     if len(bad_q) or len(bad_t):
-        Q = len(topo.quads)
         els = np.concatenate([bad_q, Q + bad_t])
         ed = np.unique(np.concatenate([topo.quad_edges[bad_q].ravel(),
                                        topo.tri_edges[bad_t].ravel()]))
@@ -236,11 +233,12 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
         if strict:
             raise ConstructionError(msg, elements=els.tolist())
         notes.append(msg)
-    # rank deficits beyond the structural one (1 at even and boundary points, Thm 4.1):
+    # rank deficits beyond the structural one (1 at even and boundary points, Thm 4.1;
+    # one per (C) row left out at split facets, 1 at even points only without them):
     # dependent normals, Theorem 4.5 (planar or cylindrical data)
-    k_ = topo.valence
-    structural = np.where(topo.ring_boundary | (k_ % 2 == 0), 1, 0)
-    dep = np.flatnonzero(used & (deficit > structural))
+    k_, d_ = topo.valence, st.dropped
+    structural = d_ + np.where(topo.ring_boundary | ((k_ % 2 == 0) & (d_ == 0)), 1, 0)
+    dep = np.flatnonzero(used & (st.deficit > structural))
     if len(dep):
         notes.append(
             f"{len(dep)} data point(s) with dependent normals (D_i = det(N, N_i, N_i+1) = 0, "
@@ -253,6 +251,134 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
                      "single B-spline faces (triple interior knots)")
     report("done", 1.0)
     return replace(surface, inconsistent_g1=g1_v, notes=tuple(notes))
+
+
+#: rounds of splitting at most (each round adds one split facet at every vertex still
+#: inconsistent; one round suffices unless normals are dependent)
+_SPLIT_ROUNDS = 4
+SPLIT_MODES = ("needed", "none", "all")
+
+
+@dataclass
+class _Solved:
+    """Tangents, patches and split facets of one LINNOR build (stage :func:`_solve`)."""
+
+    tangents: np.ndarray
+    deficit: np.ndarray
+    vres: np.ndarray  # residual of (4) relative to the mean edge length
+    vS: np.ndarray
+    qnets: np.ndarray  # plain patches (NaN where split)
+    tnets: np.ndarray
+    qres_rel: np.ndarray  # residual of (7) / (6) relative to the facet size (0 where split)
+    tres_rel: np.ndarray
+    split: np.ndarray  # (Q + T,) bool
+    quad_pieces: np.ndarray  # (Sq, 4, 10, 3)
+    tri_pieces: np.ndarray  # (St, 3, 10, 3)
+    dropped: np.ndarray  # (V,) (C) rows left out at each vertex
+    first_bad_vertices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    bad_facets: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    rounds: int = 0
+
+
+def _facet_size(V, f):
+    if len(f) == 0:
+        return np.zeros(0)
+    P = V[f]
+    return np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1)
+
+
+def _plain_patches(topo, V, N, tangents, wh):
+    """Step 2: plain interior coefficients (6), (7) of every facet and their relative
+    residuals."""
+    qh = facet_halfedges(topo.quad_edges, topo.quad_forward)
+    th = facet_halfedges(topo.tri_edges, topo.tri_forward)
+    qn, qp, qwn, qwp = corner_data(tangents, wh, qh)
+    qnets, qres, _ = quad_patches(V[topo.quads], N[topo.quads], qn, qp, qwn, qwp)
+    tn, tp, twn, twp = corner_data(tangents, wh, th)
+    tnets, tres, _ = triangle_patches(V[topo.triangles], N[topo.triangles], tn, tp, twn, twp)
+    qrel = qres / np.maximum(_facet_size(V, topo.quads), 1e-300)
+    trel = tres / np.maximum(_facet_size(V, topo.triangles), 1e-300)
+    return qnets, tnets, qrel, trel
+
+
+def _dropped_rows(topo, split):
+    """(V,) number of (C) rows left out at each vertex (split facets in its ring)."""
+    if not split.any():
+        return np.zeros(topo.n_vertices, dtype=np.int64)
+    left = left_facets(topo)
+    split_x = np.append(split, False)
+    slot_vertex = np.repeat(np.arange(topo.n_vertices), topo.valence)
+    return np.bincount(slot_vertex, weights=split_x[left[topo.ring_half]],
+                       minlength=topo.n_vertices).astype(np.int64)
+
+
+def _pieces(topo, V, N, tangents, wh, split, qnets, tnets):
+    """Nets of the pieces of the split quads and triangles (split.split_pieces)."""
+    Q = topo.n_quads
+    out = []
+    for facets, E, F, plain, base in (
+            (topo.quads, topo.quad_edges, topo.quad_forward, qnets, 0),
+            (topo.triangles, topo.tri_edges, topo.tri_forward, tnets, Q)):
+        ids = np.flatnonzero(split[base:base + len(facets)])
+        m = facets.shape[1]
+        if not len(ids):
+            out.append(np.zeros((0, m, 10, 3)))
+            continue
+        h = facet_halfedges(E[ids], F[ids])
+        un, up, wn, _ = corner_data(tangents, wh, h)
+        out.append(split_pieces(V[facets[ids]], N[facets[ids]], un, up, wn, plain[ids]))
+    return out
+
+
+def _solve(topo, V, N, wh, mode: str, Lm) -> _Solved:
+    """Tangents (4)-(5) and patches (6)-(7); with ``mode == "needed"`` facets are split
+    (:func:`~lnsurf_cad.linnor.split.choose_split`) until every vertex system and every
+    interior system is consistent, or no facet is left to split; "all" splits every
+    facet, "none" none (Peters' one patch per facet)."""
+    Q, T = topo.n_quads, topo.n_triangles
+    used = topo.valence > 0
+    split = np.full(Q + T, mode == "all")
+    first_bad, first_bad_f, rounds = None, None, 0
+    while True:
+        tangents, resid, deficit, S = tg.solve_tangents(
+            topo, V, N, wh, split=split if split.any() else None)
+        qnets, tnets, qrel, trel = _plain_patches(topo, V, N, tangents, wh)
+        vres = resid / Lm
+        bad_v = np.flatnonzero(used & (vres > CONSISTENCY_TOL))
+        bad_f = (np.concatenate([qrel, trel]) > CONSISTENCY_TOL) & ~split
+        if first_bad is None:
+            first_bad, first_bad_f = bad_v, np.flatnonzero(bad_f)
+        if mode != "needed" or rounds >= _SPLIT_ROUNDS or not (len(bad_v) or bad_f.any()):
+            break
+        new = choose_split(topo, bad_v, already=split | bad_f, cover_from=bad_f)
+        if np.array_equal(new, split):
+            break
+        split, rounds = new, rounds + 1
+    qp, tp = _pieces(topo, V, N, tangents, wh, split, qnets, tnets)
+    qnets[split[:Q]] = np.nan
+    tnets[split[Q:]] = np.nan
+    qrel[split[:Q]] = 0.0
+    trel[split[Q:]] = 0.0
+    return _Solved(tangents=tangents, deficit=deficit, vres=vres, vS=S / Lm, qnets=qnets,
+                   tnets=tnets, qres_rel=qrel, tres_rel=trel, split=split, quad_pieces=qp,
+                   tri_pieces=tp, dropped=_dropped_rows(topo, split),
+                   first_bad_vertices=first_bad, bad_facets=first_bad_f, rounds=rounds)
+
+
+def _split_note(st: _Solved) -> str:
+    """One summary line on the split facets."""
+    Q = len(st.qnets)
+    nq, nt = int(st.split[:Q].sum()), int(st.split[Q:].sum())
+    why = []
+    if len(st.first_bad_vertices):
+        why.append(f"{len(st.first_bad_vertices)} data point(s) whose tangent constraints "
+                   "(4) are inconsistent (Peters Thm 4.2/4.5)")
+    if len(st.bad_facets):
+        why.append(f"{len(st.bad_facets)} facet(s) whose interior system (6)/(7) is "
+                   "inconsistent (Thm 4.7)")
+    return (f"{nt + nq} facet(s) split into cubic pieces ({nt} triangle(s) into 3, {nq} "
+            f"quad(s) into 4) so that the surface is G1 there with the same linear boundary "
+            f"normals, for " + " and ".join(why))
 
 
 def _vertex_defects(surface, verts):

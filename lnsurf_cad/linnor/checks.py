@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bernstein import bernstein_1d
+from .split import piece_corners
 from .surface import (
     QUAD_CORNER_UV,
     TRI_CORNER_RST,
@@ -57,12 +58,15 @@ def side_points_normals(surface, elem: np.ndarray, side: np.ndarray, reverse: np
     """Points and unit normals on facets ``elem`` (element ids) along their side ``side``
     at the side parameters tau (M,) measured from the side's start corner, or from its
     end where ``reverse``.  Returns (n, M, 3) twice.  Patches are grouped by (kind,
-    side, direction) so that each group shares one basis matrix."""
+    side, direction) so that each group shares one basis matrix; on a split facet side
+    s is side 0 of its piece s."""
     Q = surface.n_quads
     n, M = len(elem), len(tau)
     x = np.empty((n, M, 3))
     nn = np.empty((n, M, 3))
     isq = elem < Q
+    row = surface.piece_index()[elem] if surface.n_split else np.full(n, -1)
+    pieces = row >= 0
     for quad, m in ((True, 4), (False, 3)):
         for sd in range(m):
             for rev in (False, True):
@@ -70,12 +74,39 @@ def side_points_normals(surface, elem: np.ndarray, side: np.ndarray, reverse: np
                 if not len(sel):
                     continue
                 t = (1.0 - tau) if rev else tau
+                plain, cut = sel[~pieces[sel]], sel[pieces[sel]]
+                if len(cut):
+                    nets = (surface.quad_pieces if quad else surface.tri_pieces)[row[cut], sd]
+                    par = side_parameters(np.array([0]), t[None, :], quad=False)[0]
+                    x[cut], nn[cut] = tri_points_normals(nets, par)
+                if not len(plain):
+                    continue
                 par = side_parameters(np.array([sd]), t[None, :], quad=quad)[0]
                 if quad:
-                    x[sel], nn[sel] = quad_points_normals(surface.quad_patches[elem[sel]], par)
+                    x[plain], nn[plain] = quad_points_normals(
+                        surface.quad_patches[elem[plain]], par)
                 else:
-                    x[sel], nn[sel] = tri_points_normals(surface.tri_patches[elem[sel] - Q], par)
+                    x[plain], nn[plain] = tri_points_normals(
+                        surface.tri_patches[elem[plain] - Q], par)
     return x, nn
+
+
+def inner_edge_g1(surface, samples_per_edge: int = 9):
+    """Max normal angle and position gap across the inner edges P_s–C of the split
+    facets (piece s side 2, C -> P_s, against piece s-1 side 1, P_s -> C)."""
+    tau = (np.arange(samples_per_edge) + 0.5) / samples_per_edge
+    ang, gap = 0.0, 0.0
+    for nets in (surface.quad_pieces, surface.tri_pieces):
+        if not len(nets):
+            continue
+        m = nets.shape[1]
+        a = side_parameters(np.array([2]), tau[None, :], quad=False)[0]
+        b = side_parameters(np.array([1]), (1.0 - tau)[None, :], quad=False)[0]
+        xa, na = tri_points_normals(nets.reshape(-1, 10, 3), a)
+        xb, nb = tri_points_normals(nets[:, (np.arange(m) - 1) % m].reshape(-1, 10, 3), b)
+        ang = max(ang, float(_angle(na, nb).max()))
+        gap = max(gap, float(_norm(xa - xb).max()))
+    return ang, gap
 
 
 def _side_forward(surface, elem, side):
@@ -136,10 +167,33 @@ def _boundary_normal_angle(surface, samples: int, chunk: int = 20000) -> float:
     return worst
 
 
+def _piece_orientation(nets, corner_normals, n_side):
+    """Min cosine of every piece (n, m, 10, 3) against the blend of its facet's corner
+    normals (n, m, 3): barycentric (triangles) or bilinear (quads) at the piece's points
+    mapped into the facet -> (n,)."""
+    n, m = nets.shape[:2]
+    if n == 0:
+        return np.ones(0)
+    pts = [(i, j, n_side - 1 - i - j) for i in range(n_side) for j in range(n_side - i)]
+    rst = np.array(pts, float) / (n_side - 1)
+    _, xu, xv = tri_derivatives(nets.reshape(-1, 10, 3), rst)
+    nrm = _unit(np.cross(xu, xv)).reshape(n, m, len(rst), 3)
+    corners = piece_corners(m)  # (m, 3, d)
+    par = np.einsum("mc,scd->smd", rst, corners)  # (pieces, M, d)
+    if m == 3:
+        bl = par
+    else:
+        u, v = par[..., 0], par[..., 1]
+        bl = np.stack([(1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v], -1)
+    ref = _unit(np.einsum("smc,ncd->nsmd", bl, corner_normals))
+    return np.einsum("nsmd,nsmd->nsm", nrm, ref).reshape(n, -1).min(axis=1)
+
+
 def facet_orientation(surface, n_side: int = 5, chunk: int = 20000):
     """Per facet: min cosine between the patch normal and the blend (bilinear / barycentric)
     of its corner normals on an n_side × n_side grid of points including the boundary and
-    the corners.  A value <= 0 (or NaN: vanishing normal) means a fold or cusp.
+    the corners (of every piece on split facets).  A value <= 0 (or NaN: vanishing
+    normal) means a fold or cusp.
 
     Returns (quads (Q,), triangles (T,))."""
     g = np.linspace(0.0, 1.0, n_side)
@@ -164,6 +218,10 @@ def facet_orientation(surface, n_side: int = 5, chunk: int = 20000):
         ref = _unit(np.einsum("mc,tcd->tmd", rst,
                               surface.normals[surface.triangles[s:s + chunk]]))
         to[s:s + chunk] = np.einsum("tmd,tmd->tm", n, ref).min(axis=1)
+    sq, st_ = surface.split_quads, surface.split_triangles
+    qo[sq] = _piece_orientation(surface.quad_pieces, surface.normals[surface.quads[sq]], n_side)
+    to[st_] = _piece_orientation(surface.tri_pieces,
+                                 surface.normals[surface.triangles[st_]], n_side)
     return qo, to
 
 
@@ -177,19 +235,31 @@ def measure_linnor(surface, samples_per_edge: int = 9) -> LinnorExactness:
     normal and the orientation of a :class:`~lnsurf_cad.linnor.LinnorSurface`."""
     size = max(surface.bbox_diagonal(), 1e-300)
     interp, nang = 0.0, 0.0
-    if surface.n_quads:
-        x, n = quad_points_normals(surface.quad_patches, QUAD_CORNER_UV)
-        interp = max(interp, float(np.linalg.norm(x - surface.vertices[surface.quads],
+    split = surface.split_mask()
+    Q = surface.n_quads
+    for nets, facets, corner_par, evaluate, keep in (
+            (surface.quad_patches, surface.quads, QUAD_CORNER_UV, quad_points_normals,
+             ~split[:Q]),
+            (surface.tri_patches, surface.triangles, TRI_CORNER_RST, tri_points_normals,
+             ~split[Q:]),
+            (surface.quad_pieces.reshape(-1, 10, 3),
+             surface.quads[surface.split_quads].reshape(-1, 1), TRI_CORNER_RST[:1],
+             tri_points_normals, None),
+            (surface.tri_pieces.reshape(-1, 10, 3),
+             surface.triangles[surface.split_triangles].reshape(-1, 1), TRI_CORNER_RST[:1],
+             tri_points_normals, None)):
+        if keep is not None:
+            nets, facets = nets[keep], facets[keep]
+        if not len(nets):
+            continue
+        x, n = evaluate(nets, corner_par)
+        interp = max(interp, float(np.linalg.norm(x - surface.vertices[facets],
                                                   axis=-1).max()))
-        nang = max(nang, float(_angle(n, surface.normals[surface.quads]).max()))
-    if surface.n_triangles:
-        x, n = tri_points_normals(surface.tri_patches, TRI_CORNER_RST)
-        interp = max(interp, float(np.linalg.norm(x - surface.vertices[surface.triangles],
-                                                  axis=-1).max()))
-        nang = max(nang, float(_angle(n, surface.normals[surface.triangles]).max()))
+        nang = max(nang, float(_angle(n, surface.normals[facets]).max()))
     _, ang, gap = edge_g1(surface, samples_per_edge=samples_per_edge)
-    g1 = float(ang.max()) if len(ang) else 0.0
-    gp = float(gap.max()) / size if len(gap) else 0.0
+    inner_ang, inner_gap = inner_edge_g1(surface, samples_per_edge)
+    g1 = max(float(ang.max()) if len(ang) else 0.0, inner_ang)
+    gp = max(float(gap.max()) if len(gap) else 0.0, inner_gap) / size
     bn = _boundary_normal_angle(surface, samples_per_edge)
     return LinnorExactness(
         interpolation_error=interp / size,
@@ -214,19 +284,25 @@ def enclosed_volume(surface) -> float:
     g = 0.5 * (g + 1.0)
     w = 0.5 * w
     total = 0.0
-    if surface.n_quads:
+    split = surface.split_mask()
+    Q = surface.n_quads
+    quads = surface.quad_patches[~split[:Q]]
+    if len(quads):
         U, W = np.meshgrid(g, g, indexing="ij")
         uv = np.stack([U.ravel(), W.ravel()], -1)
         wt = np.outer(w, w).ravel()
-        x, xu, xv = quad_derivatives(surface.quad_patches, uv)
+        x, xu, xv = quad_derivatives(quads, uv)
         total += float(np.einsum("m,qm->", wt, np.einsum("qmd,qmd->qm", x, np.cross(xu, xv))))
-    if surface.n_triangles:
+    tris = np.concatenate([surface.tri_patches[~split[Q:]],
+                           surface.tri_pieces.reshape(-1, 10, 3),
+                           surface.quad_pieces.reshape(-1, 10, 3)])
+    if len(tris):
         S, W = np.meshgrid(g, g, indexing="ij")
         u = S.ravel()
         v = (1 - S.ravel()) * W.ravel()
         wt = (np.outer(w, w) * (1 - S)).ravel()
         rst = np.stack([1 - u - v, u, v], -1)
-        x, xu, xv = tri_derivatives(surface.tri_patches, rst)
+        x, xu, xv = tri_derivatives(tris, rst)
         total += float(np.einsum("m,tm->", wt, np.einsum("tmd,tmd->tm", x, np.cross(xu, xv))))
     return total / 3.0
 

@@ -14,15 +14,22 @@
   boundary, [i, i+1] × {0} etc., linear in the edge parameter (the span is the patch
   reparametrised by a translation, so surface(pcurve(t)) == curve(t) exactly).
 
+* every split facet (:mod:`lnsurf_cad.linnor.split`): one face per cubic piece
+  (P_s, P_{s+1}, C), written like a cubic triangle, its loop the mesh edge of side s and
+  the two inner edges P_{s+1} -> C and C -> P_s; the inner edges are cubics (the
+  pieces' common boundary, shared by the two pieces on it) and the centres C are new
+  vertices after the mesh vertices.
+
 Edges are the mesh edges used by some loop (the inner edges of a merged grid disappear),
-each the cubic of its boundary curve; vertices are the mesh vertices (indices kept).
+each the cubic of its boundary curve, then the inner edges of split facets; vertices
+are the mesh vertices (indices kept), then the centres of the split facets.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..bernstein import tri_to_tensor_matrix
+from ..bernstein import idx, tri_to_tensor_matrix
 from ..faces import BSplineLayout, FaceBlock, ShellDescription
 
 _QUV = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
@@ -105,7 +112,7 @@ def linnor_shell_description(surface, name: str = "base", merge_grids: bool = Tr
     for g in grids:
         in_grid[g.cells.ravel()] = True
     blocks_raw = []  # (layout, poles, loop_edges (old ids), forward, pcurves, element)
-    single = np.flatnonzero(~in_grid)
+    single = np.flatnonzero(~in_grid & ~surface.split_mask()[:Q])
     if len(single):
         fw = surface.quad_forward[single]  # (n, 4)
         uv_a = np.broadcast_to(_QUV, (len(single), 4, 2))
@@ -114,29 +121,37 @@ def linnor_shell_description(surface, name: str = "base", merge_grids: bool = Tr
         blocks_raw.append((BSplineLayout.bezier(3, 3), surface.quad_patches[single],
                            surface.quad_edges[single], fw, pc.reshape(len(single), 4, 2, 2),
                            single))
-    if T:
-        Tm = tri_to_tensor_matrix(3)  # (4, 4, 10)
-        poles = np.einsum("abn,tnd->tabd", Tm, surface.tri_patches)
-        fw = surface.tri_forward
-        uv_a = np.broadcast_to(_TUV, (T, 3, 2))
-        uv_b = np.broadcast_to(np.roll(_TUV, -1, axis=0), (T, 3, 2))
+    Tm = tri_to_tensor_matrix(3)  # (4, 4, 10)
+    plain_t = np.setdiff1d(np.arange(T), surface.split_triangles)
+    if len(plain_t):
+        poles = np.einsum("abn,tnd->tabd", Tm, surface.tri_patches[plain_t])
+        fw = surface.tri_forward[plain_t]
+        n = len(plain_t)
+        uv_a = np.broadcast_to(_TUV, (n, 3, 2))
+        uv_b = np.broadcast_to(np.roll(_TUV, -1, axis=0), (n, 3, 2))
         pc = _pcurves(uv_a.reshape(-1, 2), uv_b.reshape(-1, 2), fw.ravel())
-        blocks_raw.append((BSplineLayout.bezier(3, 3), poles, surface.tri_edges, fw,
-                           pc.reshape(T, 3, 2, 2), Q + np.arange(T)))
+        blocks_raw.append((BSplineLayout.bezier(3, 3), poles, surface.tri_edges[plain_t], fw,
+                           pc.reshape(n, 3, 2, 2), Q + plain_t))
+    inner = _split_faces(surface, Tm, blocks_raw)
     for g in grids:
         poles, layout, e, fwd, pc, el = grid_face(surface, g)
         blocks_raw.append((layout, poles[None], e[None], fwd[None], pc[None],
                            np.array([el])))
-    # edges used by some loop, renumbered
-    used = np.unique(np.concatenate([b[2].ravel() for b in blocks_raw])) if blocks_raw \
-        else np.zeros(0, dtype=np.int64)
-    new_id = np.full(len(surface.edges), -1, dtype=np.int64)
+    # mesh edges used by some loop, renumbered, then the inner edges of split facets
+    E_mesh = len(surface.edges)
+    loops = [b[2].ravel() for b in blocks_raw]
+    mesh_used = np.concatenate(loops) if loops else np.zeros(0, dtype=np.int64)
+    used = np.unique(mesh_used[mesh_used < E_mesh])
+    n_inner = len(inner[0])
+    new_id = np.full(E_mesh + n_inner, -1, dtype=np.int64)
     new_id[used] = np.arange(len(used))
+    new_id[E_mesh:] = len(used) + np.arange(n_inner)
+    n_edges = len(used) + n_inner
     blocks = []
-    uses = np.zeros(len(used), dtype=np.int64)
-    for layout, poles, le, fw, pc, el in blocks_raw:
+    uses = np.zeros(n_edges, dtype=np.int64)
+    for layout, poles, le, fw, pc, el, *part in blocks_raw:
         le2 = new_id[le]
-        uses += np.bincount(le2.ravel(), minlength=len(used))
+        uses += np.bincount(le2.ravel(), minlength=n_edges)
         blocks.append(FaceBlock(
             layout=layout,
             poles=np.ascontiguousarray(poles, dtype=float),
@@ -145,13 +160,64 @@ def linnor_shell_description(surface, name: str = "base", merge_grids: bool = Tr
             loop_forward=np.ascontiguousarray(fw, dtype=bool),
             pcurve_uv=np.ascontiguousarray(pc, dtype=float),
             element=np.asarray(el, dtype=np.int64),
+            part=np.asarray(part[0], dtype=np.int64) if part else None,
         ))
+    inner_vertices, inner_poles, centres = inner
     return ShellDescription(
         name=name,
-        vertices=np.asarray(surface.vertices, dtype=float),
-        edge_vertices=surface.edges[used],
-        edge_poles=np.ascontiguousarray(surface.edge_cubics[used]),
+        vertices=np.concatenate([np.asarray(surface.vertices, dtype=float), centres]),
+        edge_vertices=np.concatenate([surface.edges[used], inner_vertices]),
+        edge_poles=np.ascontiguousarray(np.concatenate([surface.edge_cubics[used],
+                                                        inner_poles])),
         edge_weights=None,
         blocks=tuple(blocks),
         boundary_edges=np.flatnonzero(uses == 1),
     )
+
+
+_P300, _P201, _P102, _P003 = (idx(3, 3, 0, 0), idx(3, 2, 0, 1), idx(3, 1, 0, 2),
+                              idx(3, 0, 0, 3))
+
+
+def _split_faces(surface, Tm, blocks_raw):
+    """Append one block per kind of split facet (quads, triangles) to ``blocks_raw``.
+
+    Loop edges of the pieces: mesh edge ids, and E + k for the inner edge k (numbered
+    after the E mesh edges, renumbered by the caller).  Inner edge of facet f at its
+    corner s runs P_s -> C: piece s's side 2 reversed, piece s-1's side 1.
+
+    Returns:
+        (inner edge vertices (K, 2), inner edge poles (K, 4, 3), centres (S, 3)).
+    """
+    E, nV, Q = len(surface.edges), len(surface.vertices), surface.n_quads
+    ev, ep, centres = [], [], []
+    k0, c0 = 0, 0
+    for facets, ids, nets, F, fwd, base in (
+            (surface.quads, surface.split_quads, surface.quad_pieces, surface.quad_edges,
+             surface.quad_forward, 0),
+            (surface.triangles, surface.split_triangles, surface.tri_pieces,
+             surface.tri_edges, surface.tri_forward, Q)):
+        n = len(ids)
+        if not n:
+            continue
+        m = nets.shape[1]
+        centre_id = nV + c0 + np.arange(n)
+        inner_id = E + k0 + np.arange(n * m).reshape(n, m)  # facet corner s: P_s -> C
+        ev.append(np.stack([facets[ids].ravel(), np.repeat(centre_id, m)], axis=1))
+        ep.append(nets[:, :, [_P300, _P201, _P102, _P003]].reshape(-1, 4, 3))
+        centres.append(nets[:, 0, _P003])
+        nxt = (np.arange(m) + 1) % m
+        loop = np.stack([F[ids], inner_id[:, nxt], inner_id], axis=2)  # (n, m, 3)
+        forward = np.stack([fwd[ids], np.ones((n, m), bool), np.zeros((n, m), bool)], axis=2)
+        uv_a = np.broadcast_to(_TUV, (n * m, 3, 2))
+        uv_b = np.broadcast_to(np.roll(_TUV, -1, axis=0), (n * m, 3, 2))
+        pc = _pcurves(uv_a.reshape(-1, 2), uv_b.reshape(-1, 2), forward.ravel())
+        poles = np.einsum("abn,tnd->tabd", Tm, nets.reshape(-1, 10, 3))
+        blocks_raw.append((BSplineLayout.bezier(3, 3), poles, loop.reshape(n * m, 3),
+                           forward.reshape(n * m, 3), pc.reshape(n * m, 3, 2, 2),
+                           np.repeat(base + ids, m), np.tile(np.arange(m), n)))
+        k0 += n * m
+        c0 += n
+    if not ev:
+        return np.zeros((0, 2), np.int64), np.zeros((0, 4, 3)), np.zeros((0, 3))
+    return np.concatenate(ev), np.concatenate(ep), np.concatenate(centres)

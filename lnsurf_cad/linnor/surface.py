@@ -56,6 +56,13 @@ class LinnorSurface:
         quad_orientation, tri_orientation: min cosine between the patch normal and the
             blend of its corner normals (sampled, boundary and corners included); <= 0 is
             a fold or cusp.
+        split_quads, split_triangles: (Sq,), (St,) facets split into cubic pieces
+            (:mod:`lnsurf_cad.linnor.split`); their ``quad_patches`` / ``tri_patches``
+            entries are NaN.
+        quad_pieces: (Sq, 4, 10, 3), tri_pieces: (St, 3, 10, 3): the cubic triangular
+            nets of the pieces; piece s of a facet has the corners (P_s, P_{s+1}, C) as
+            barycentric (r, s, t) = e_0, e_1, e_2, so its side 0 is the facet's side s
+            and C is the facet's centre.
         grids: structured regions merged into single B-spline faces on output.
         curvature_weights: whether ω = shape(i, j) (Sec. 5) was used.
         merge_grids: default of :meth:`to_shell_description`.
@@ -90,6 +97,10 @@ class LinnorSurface:
     tri_residual: np.ndarray
     quad_orientation: np.ndarray
     tri_orientation: np.ndarray
+    split_quads: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    quad_pieces: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 10, 3)))
+    split_triangles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    tri_pieces: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 10, 3)))
     grids: tuple[Grid, ...] = field(default=())
     curvature_weights: bool = True
     merge_grids: bool = True
@@ -103,6 +114,26 @@ class LinnorSurface:
     @property
     def n_triangles(self) -> int:
         return int(len(self.triangles))
+
+    @property
+    def n_split(self) -> int:
+        """Number of facets split into cubic pieces."""
+        return int(len(self.split_quads) + len(self.split_triangles))
+
+    def split_mask(self) -> np.ndarray:
+        """(Q + T,) bool: which elements (quads, then triangles) are split."""
+        out = np.zeros(self.n_quads + self.n_triangles, dtype=bool)
+        out[self.split_quads] = True
+        out[self.n_quads + self.split_triangles] = True
+        return out
+
+    def piece_index(self) -> np.ndarray:
+        """(Q + T,) row of each split element in ``quad_pieces`` (quads) or
+        ``tri_pieces`` (triangles), -1 for plain facets."""
+        out = np.full(self.n_quads + self.n_triangles, -1, dtype=np.int64)
+        out[self.split_quads] = np.arange(len(self.split_quads))
+        out[self.n_quads + self.split_triangles] = np.arange(len(self.split_triangles))
+        return out
 
     @property
     def halfedges(self) -> np.ndarray:

@@ -98,7 +98,7 @@ def tangent_frames(N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, e2
 
 
-def assemble(V, N, e1, e2, nb, wh, boundary: bool, scaled: bool = True):
+def assemble(V, N, e1, e2, nb, wh, boundary: bool, scaled: bool = True, drop=None):
     """Tangent system of a batch of G vertices with k neighbours each.
 
     Args:
@@ -109,6 +109,9 @@ def assemble(V, N, e1, e2, nb, wh, boundary: bool, scaled: bool = True):
         boundary: the ring is open (facets between i and i+1 for i < k only).
         scaled: divide (E_u^2') by ω_i and (C) by sqrt(ω_i ω_{i+1}) (False: the rows
             exactly as in the paper with N_i -> ω_i N_i).
+        drop: (G, k - boundary) bool or None: facets j (between i = j and j + 1) whose
+            row (C) is left out, split facets (:mod:`lnsurf_cad.linnor.split`); their
+            rows are zero.
 
     Returns:
         A (G, m, 2k), R (G, m), x* (G, 2k) with m = 2k (interior) or 2k - 1.
@@ -144,6 +147,8 @@ def assemble(V, N, e1, e2, nb, wh, boundary: bool, scaled: bool = True):
     A[:, rows, 2 * j1 + 1] += cj * n2[:, j, 1]
     A[:, rows, 2 * j] -= cj1 * n2[:, j1, 0]
     A[:, rows, 2 * j + 1] -= cj1 * n2[:, j1, 1]
+    if drop is not None:
+        A[:, rows] *= ~drop[..., None]
     xs = np.stack([np.einsum("gkd,gd->gk", D, e1), np.einsum("gkd,gd->gk", D, e2)], -1) / 3.0
     return A, R, xs.reshape(G, 2 * k)
 
@@ -254,13 +259,14 @@ def even_point_S(V, N, e1, e2, nb, wh):
     return S
 
 
-def solve_tangents(topo, V, N, wh_half, *, progress=None):
+def solve_tangents(topo, V, N, wh_half, *, split=None, progress=None):
     """Tangents of every half-edge and per-vertex residuals (batched by valence).
 
     Args:
         topo: :class:`~lnsurf_cad.linnor.topology.Topology`.
         V, N: (V, 3) points and unit normals.
         wh_half: (2E,) half-edge weights ω.
+        split: (Q + T,) bool or None: split elements, whose (C) rows are left out.
 
     Returns:
         (tangents (2E, 3), residual (V,) of (4) in length units, rank_deficit (V,),
@@ -277,6 +283,13 @@ def solve_tangents(topo, V, N, wh_half, *, progress=None):
     bnd = topo.ring_boundary
     used = val > 0
     keys = val * 2 + bnd.astype(np.int64)
+    if split is not None and split.any():
+        from .split import left_facets
+
+        left = left_facets(topo)
+        split_x = np.append(np.asarray(split, dtype=bool), False)  # index -1: none
+    else:
+        left = None
     groups = np.unique(keys[used])
     with single_blas_thread():
         for key in groups.tolist():
@@ -290,9 +303,16 @@ def solve_tangents(topo, V, N, wh_half, *, progress=None):
                 to = topo.half_to(hh)
                 nb = np.stack([V[to], N[to]], axis=2)
                 wh = wh_half[hh]
-                A, R, xs = assemble(V[chunk], N[chunk], e1[chunk], e2[chunk], nb, wh, boundary)
-                # interior even points: (4) is rank-deficient (Theorem 4.1), straight to SVD
-                x, res, rank = min_norm_solve(A, R, xs, try_fast=boundary or k % 2 == 1)
+                drop = None
+                if left is not None:
+                    drop = split_x[left[hh[:, :k - boundary]]]
+                    drop = drop if drop.any() else None
+                A, R, xs = assemble(V[chunk], N[chunk], e1[chunk], e2[chunk], nb, wh, boundary,
+                                    drop=drop)
+                # interior even points: (4) is rank-deficient (Theorem 4.1), straight to SVD;
+                # so are rings with dropped rows
+                fast = (boundary or k % 2 == 1) and drop is None
+                x, res, rank = min_norm_solve(A, R, xs, try_fast=fast)
                 x = x.reshape(len(chunk), k, 2)
                 u = (x[..., 0:1] * e1[chunk][:, None, :] + x[..., 1:2] * e2[chunk][:, None, :])
                 tangents[hh.ravel()] = u.reshape(-1, 3)

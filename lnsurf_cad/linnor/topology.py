@@ -285,21 +285,22 @@ def _quad_adjacency(topo: Topology) -> tuple[np.ndarray, np.ndarray]:
     return adj, adj_side
 
 
-def find_grids(topo: Topology, min_cells: int = 2) -> list[Grid]:
+def find_grids(topo: Topology, min_cells: int = 2, exclude=None) -> list[Grid]:
     """Greedy decomposition of the quads into structured rectangles (row by row).
 
     From each not yet used quad the region is walked to its lower-left corner, then
     grown to the right as far as the quads continue, then upwards row by row while a
     whole row of fitting quads exists.  Grid points must be distinct mesh vertices (a
     strip closing around a cylinder stops one cell short).  Rectangles with fewer than
-    ``min_cells`` cells are not returned (their quads stay single patches).
+    ``min_cells`` cells are not returned (their quads stay single patches).  Quads in
+    ``exclude`` ((Q,) bool: split quads, which are not one bicubic patch) are left out.
     """
     Q = topo.n_quads
     if Q == 0:
         return []
     adj, adj_side = _quad_adjacency(topo)
     quads = topo.quads
-    used = np.zeros(Q, dtype=bool)
+    used = np.zeros(Q, dtype=bool) if exclude is None else np.asarray(exclude, bool).copy()
     seeded = np.zeros(Q, dtype=bool)
     # membership in the rectangle being grown: stamp == current seed (no per-seed reset)
     cell_stamp = np.full(Q, -1, dtype=np.int64)

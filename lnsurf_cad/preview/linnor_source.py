@@ -108,32 +108,38 @@ def scene_from_linnor(surface, mesh=None, title: str = "",
     cap = int(np.clip(np.sqrt(base_budget / max(2 * Q + T, 1)), 1, MAX_RES))
     n = min(want, cap)
     pts, nrm, gk, hk, tris, patch = [], [], [], [], [], []
-    base = 0
-    if Q:
+    split = surface.split_mask()
+    quads = np.flatnonzero(~split[:Q])
+    cubic = [(surface.tri_patches[~split[Q:]], Q + np.flatnonzero(~split[Q:]))]
+    for ids, nets, base_id in ((surface.split_quads, surface.quad_pieces, 0),
+                               (surface.split_triangles, surface.tri_pieces, Q)):
+        if len(ids):  # the cubic pieces of split facets, drawn as their facet
+            cubic.append((nets.reshape(-1, 10, 3), np.repeat(base_id + ids, nets.shape[1])))
+
+    def add(x, xu, xv, xuu, xuv, xvv, tl, ids):
+        nn, K, H = curvature(xu, xv, xuu, xuv, xvv)
+        start = sum(len(p) for p in pts)
+        pts.append(x.reshape(-1, 3))
+        nrm.append(nn.reshape(-1, 3))
+        gk.append(K.ravel())
+        hk.append(H.ravel())
+        tris.append(merge_grid(x, tl) + start)
+        patch.append(np.repeat(ids, len(tl)))
+
+    if len(quads):
         uv, tl = quad_grid(n)
-        x, xu, xv, xuu, xuv, xvv = quad_differential(surface.quad_patches, uv)
-        nn, K, H = curvature(xu, xv, xuu, xuv, xvv)
-        pts.append(x.reshape(-1, 3))
-        nrm.append(nn.reshape(-1, 3))
-        gk.append(K.ravel())
-        hk.append(H.ravel())
-        tris.append(merge_grid(x, tl))
-        patch.append(np.repeat(np.arange(Q), len(tl)))
-        base = len(pts[0])
-    if T:
-        rst, tl = triangle_grid(n)
-        x, xu, xv, xuu, xuv, xvv = differential(surface.tri_patches, rst, degree=3)
-        nn, K, H = curvature(xu, xv, xuu, xuv, xvv)
-        pts.append(x.reshape(-1, 3))
-        nrm.append(nn.reshape(-1, 3))
-        gk.append(K.ravel())
-        hk.append(H.ravel())
-        tris.append(merge_grid(x, tl) + base)
-        patch.append(Q + np.repeat(np.arange(T), len(tl)))
+        add(*quad_differential(surface.quad_patches[quads], uv), tl, quads)
+    rst, tl = triangle_grid(n)
+    for nets, ids in cubic:
+        if len(nets):
+            add(*differential(nets, rst, degree=3), tl, ids)
     layer = Layer("base", np.concatenate(pts), np.concatenate(nrm), np.concatenate(tris),
                   np.concatenate(patch), np.concatenate(gk), np.concatenate(hk))
     notes = [f"LINNOR: {Q} bicubic quads and {T} cubic triangles sampled on {n}x{n} grids, "
              "normals and curvature exact from the Bezier derivatives"]
+    if surface.n_split:
+        notes.append(f"{surface.n_split} facet(s) split into cubic pieces (G1 at inconsistent "
+                     "points)")
     if n < min(want, 3):
         notes.append(f"subsampled: only {n} intervals per patch side (large model)")
     m = 9 if len(surface.edges) <= 6000 else 5
