@@ -249,6 +249,11 @@ def test_linnor_method(headless):
     if not info["available"]:
         pytest.skip("lnsurf_cad has no LINNOR method")
     assert info["valid"] and info["shape_valid"] and info["interpolation_distToShape"] <= 1e-9
+    # the triangle mesh has inconsistent 6-valent points: facets split, G1 to round-off,
+    # measured by the core and on FreeCAD's shape (normalAt at projected edge points)
+    print("linnor in FreeCAD:", info["faces"], "faces, G1 core", info["MaxG1Angle"], "shape",
+          info["g1_angle_shape"], "|", info["status"][:160])
+    assert info["MaxG1Angle"] <= 1e-10 and info["g1_angle_shape"] <= 1e-8
     assert "Invalid" in info["offset_state"] and "Method 'ln'" in info["offset_status"]
 
 

@@ -331,7 +331,13 @@ def test_table_1_relative_volumes():
     decrease monotonically with the number of points).  The icosahedron differs by 1.1%:
     every system there is uniquely solvable (5-valent points: (4) has full rank, Thm 4.1;
     (6) is 3 × 3 with det ≠ 0; ω = shape = 1 on the sphere), so no choice of U*, T* or ω
-    (Secs. 3, 5) can change it; our G¹ is 1e-15 and the two volume computations agree."""
+    (Secs. 3, 5) can change it; our G¹ is 1e-15 and the two volume computations agree.
+
+    Table 1 is Peters' one patch per facet (``split="none"``; no point of these meshes is
+    inconsistent, so the default is the same surface).  Beside it the variant with every
+    facet split (``split="all"``): a split triangle reproduces the plain cubic exactly
+    (1.5589, 1.1611, 1.0320), the cube's split quads give 1.1560 instead of 1.1020 (four
+    cubic pieces are no bicubic)."""
     _occ()
     from OCP.BRepGProp import BRepGProp
     from OCP.GProp import GProp_GProps
@@ -339,9 +345,13 @@ def test_table_1_relative_volumes():
     from lnsurf_cad.occ import build_shell, make_solid
 
     paper = {4: 1.558, 6: 1.102, 8: 1.161, 12: 1.043}
-    ours = {}
+    ours, split_all = {}, {}
     for pts, make in ((4, tetrahedron), (6, octahedron), (8, cube), (12, icosahedron)):
-        s = interpolate_linnor(make_mesh(make()))
+        s = interpolate_linnor(make_mesh(make()), split="none")
+        assert interpolate_linnor(make_mesh(make())).n_split == 0
+        cut = interpolate_linnor(make_mesh(make()), split="all")
+        assert_exact(cut)
+        split_all[pts] = enclosed_volume(cut) / SPHERE
         assert_exact(s)
         vol = enclosed_volume(s)
         shell = build_shell(s.to_shell_description())
@@ -350,9 +360,12 @@ def test_table_1_relative_volumes():
         BRepGProp.VolumeProperties_s(solid, props, 1e-10)
         assert props.Mass() == pytest.approx(vol, rel=1e-9)
         ours[pts] = vol / SPHERE
-    print("\nTable 1 (relative volume)   points: paper / LINNOR here")
+    print("\nTable 1 (relative volume)   points: paper / LINNOR here / every facet split")
     for p in (4, 6, 8, 12):
-        print(f"    {p:2d}: {paper[p]:.3f} / {ours[p]:.4f}")
+        print(f"    {p:2d}: {paper[p]:.3f} / {ours[p]:.4f} / {split_all[p]:.4f}")
+    for p in (4, 6, 12):  # triangles: the pieces are the plain patch
+        assert split_all[p] == pytest.approx(ours[p], rel=1e-12)
+    assert split_all[8] == pytest.approx(1.1560, abs=5e-4)
     assert ours[4] == pytest.approx(paper[4], rel=1e-3)
     assert ours[6] == pytest.approx(paper[8], rel=1e-3)  # rows 6 and 8 exchanged
     assert ours[8] == pytest.approx(paper[6], rel=1e-3)
@@ -364,8 +377,13 @@ def test_table_1_relative_volumes():
 
 
 def test_inconsistent_even_point_is_reported():
+    """Peters' one patch per facet (split="none") at an inconsistent even point: the
+    defect is measured and reported; by default the facets are split there instead."""
     m = lnsurf_cad.read_mesh(os.path.join(SAMPLES, "linnor_even_point.obj"))
-    s = interpolate_linnor(m)
+    split = interpolate_linnor(m)
+    assert split.n_split == 1 and len(split.inconsistent_vertices) == 0
+    assert measure_linnor(split).g1_angle <= 1e-12
+    s = interpolate_linnor(m, split="none")
     assert s.inconsistent_vertices.tolist() == [4]
     assert s.vertex_residual[4] > 1e-4 and np.isfinite(s.vertex_S[4]) and s.vertex_S[4] != 0
     note = next(n for n in s.notes if "inconsistent" in n)
@@ -377,7 +395,7 @@ def test_inconsistent_even_point_is_reported():
     # points and normals are still interpolated exactly (E_u^1 is always imposed)
     assert meas.interpolation_error <= 1e-12 and meas.normal_angle <= 1e-10
     with pytest.raises(ConstructionError, match="vertex 4"):
-        interpolate_linnor(m, strict=True)
+        interpolate_linnor(m, strict=True, split="none")
 
 
 def test_curvature_weights_make_grid_points_consistent():
@@ -387,7 +405,7 @@ def test_curvature_weights_make_grid_points_consistent():
                      lambda x, y: (x + 0.6 * x * y, y + 0.3 * x * x))
     m = make_mesh(data)
     assert_exact(interpolate_linnor(m))
-    s = interpolate_linnor(m, curvature_weights=False)
+    s = interpolate_linnor(m, curvature_weights=False, split="none")
     assert len(s.inconsistent_vertices) == 16  # all interior points
     assert measure_linnor(s).g1_angle == pytest.approx(s.inconsistent_g1.max(), rel=1e-12)
 

@@ -29,8 +29,11 @@ from .surface import LinnorSurface
 from .topology import build_topology, facet_halfedges, facets_of, find_grids
 
 #: relative residual (per mean edge length / facet size) above which a system counts as
-#: inconsistent
-CONSISTENCY_TOL = 1e-9
+#: inconsistent (its facets are split by default), plus the round-off allowance below
+CONSISTENCY_TOL = 1e-12
+#: round-off of a residual: ROUNDOFF × |coordinates| / local size (relative), so that far
+#: from the origin consistent systems are not taken for inconsistent ones
+ROUNDOFF = 256 * np.finfo(float).eps
 #: how many places a one-line message names before "and N more"
 _NAMED = 6
 
@@ -141,7 +144,7 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
     Lm_safe = np.where(Lm > 0, Lm, 1.0)
     st = _solve(topo, V, N, wh, split, Lm_safe)
     tangents, vres, vS = st.tangents, st.vres, st.vS
-    bad_v = np.flatnonzero(used & (vres > CONSISTENCY_TOL))
+    bad_v = np.flatnonzero(used & (vres > st.v_tol))
     if st.split.any() and split == "needed":
         notes.append(_split_note(st))
     report("interior coefficients", 0.5)
@@ -200,8 +203,8 @@ def interpolate_linnor(mesh, *, curvature_weights: bool = True, merge_grids: boo
         notes.append(msg)
 
     # ---- report inconsistencies with their measured G¹ defect
-    bad_q = np.flatnonzero(qres_rel > CONSISTENCY_TOL)
-    bad_t = np.flatnonzero(tres_rel > CONSISTENCY_TOL)
+    bad_q = np.flatnonzero(qres_rel > st.f_tol[:Q])
+    bad_t = np.flatnonzero(tres_rel > st.f_tol[Q:])
     g1_v = np.zeros(len(bad_v))
     if len(bad_v):
         g1_v = _vertex_defects(surface, bad_v)
@@ -275,6 +278,8 @@ class _Solved:
     quad_pieces: np.ndarray  # (Sq, 4, 10, 3)
     tri_pieces: np.ndarray  # (St, 3, 10, 3)
     dropped: np.ndarray  # (V,) (C) rows left out at each vertex
+    v_tol: np.ndarray  # (V,) relative residual above which (4) is inconsistent
+    f_tol: np.ndarray  # (Q + T,) the same for (7) / (6)
     first_bad_vertices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     bad_facets: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     rounds: int = 0
@@ -285,6 +290,14 @@ def _facet_size(V, f):
         return np.zeros(0)
     P = V[f]
     return np.linalg.norm(P.max(axis=1) - P.min(axis=1), axis=1)
+
+
+def _facet_tolerance(V, f):
+    """(F,) inconsistency threshold of the interior systems (6)/(7), relative."""
+    if len(f) == 0:
+        return np.zeros(0)
+    mag = np.linalg.norm(V[f], axis=2).max(axis=1)
+    return CONSISTENCY_TOL + ROUNDOFF * mag / np.maximum(_facet_size(V, f), 1e-300)
 
 
 def _plain_patches(topo, V, N, tangents, wh):
@@ -339,13 +352,15 @@ def _solve(topo, V, N, wh, mode: str, Lm) -> _Solved:
     used = topo.valence > 0
     split = np.full(Q + T, mode == "all")
     first_bad, first_bad_f, rounds = None, None, 0
+    v_tol = CONSISTENCY_TOL + ROUNDOFF * np.linalg.norm(V, axis=1) / Lm
+    f_tol = np.concatenate([_facet_tolerance(V, topo.quads), _facet_tolerance(V, topo.triangles)])
     while True:
         tangents, resid, deficit, S = tg.solve_tangents(
             topo, V, N, wh, split=split if split.any() else None)
         qnets, tnets, qrel, trel = _plain_patches(topo, V, N, tangents, wh)
         vres = resid / Lm
-        bad_v = np.flatnonzero(used & (vres > CONSISTENCY_TOL))
-        bad_f = (np.concatenate([qrel, trel]) > CONSISTENCY_TOL) & ~split
+        bad_v = np.flatnonzero(used & (vres > v_tol))
+        bad_f = (np.concatenate([qrel, trel]) > f_tol) & ~split
         if first_bad is None:
             first_bad, first_bad_f = bad_v, np.flatnonzero(bad_f)
         if mode != "needed" or rounds >= _SPLIT_ROUNDS or not (len(bad_v) or bad_f.any()):
@@ -362,7 +377,8 @@ def _solve(topo, V, N, wh, mode: str, Lm) -> _Solved:
     return _Solved(tangents=tangents, deficit=deficit, vres=vres, vS=S / Lm, qnets=qnets,
                    tnets=tnets, qres_rel=qrel, tres_rel=trel, split=split, quad_pieces=qp,
                    tri_pieces=tp, dropped=_dropped_rows(topo, split),
-                   first_bad_vertices=first_bad, bad_facets=first_bad_f, rounds=rounds)
+                   first_bad_vertices=first_bad, bad_facets=first_bad_f, rounds=rounds,
+                   v_tol=v_tol, f_tol=f_tol)
 
 
 def _split_note(st: _Solved) -> str:

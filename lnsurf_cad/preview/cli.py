@@ -141,6 +141,9 @@ def _mesh_options(p) -> None:
                    "outlined in red)")
     p.add_argument("--no-fallback", action="store_true",
                    help="mesh input: LN elements only (the paper's scheme), as in interpolate")
+    p.add_argument("--linnor-split", default="needed", choices=["needed", "none", "all"],
+                   help="mesh input, linnor: split facets where needed for G1 (default), "
+                   "none (Peters' one patch per facet) or all, as in interpolate")
 
 
 def _look(args, prefix: str = "") -> dict:
@@ -206,7 +209,8 @@ def _interpolate_in_memory(args) -> dict:
                          "--method ln")
     t = time.perf_counter()
     surface = interpolate(mesh, method=args.method, allow_folds=args.allow_folds,
-                          fallback=not args.no_fallback)
+                          fallback=not args.no_fallback,
+                          linnor_split=getattr(args, "linnor_split", "needed"))
     times["core"] = time.perf_counter() - t
     bodies = [surface.to_shell_description("base")]
     offsets = []

@@ -214,7 +214,7 @@ def check_linnor(R, features, doc, obj_path, v):
     info = {"available": True, "valid": obj.isValid(), "shape_valid": obj.Shape.isValid(),
             "faces": len(obj.Shape.Faces), "MaxG1Angle": obj.MaxG1Angle,
             "interpolation_distToShape": C.interpolation_error(obj.Shape, v),
-            "g1_angle_shape": C.g1_angle(obj.Shape, 3)[0]}
+            "g1_angle_shape": C.g1_angle(obj.Shape, 3)[0], "status": obj.Status}
     FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_BEGIN\n")
     off = features.makeLNOffset(obj, 1.0, doc=doc, name="LinnorOffset")
     FreeCAD.Console.PrintMessage("LNSURF_EXPECTED_ERROR_END\n")
