@@ -30,7 +30,7 @@ from lnsurf_cad.linnor.topology import build_topology
 from lnsurf_cad.mesh import Mesh, validate_mesh
 
 SAMPLES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "samples")
-G1_TOL = 1e-8  # rad
+G1_TOL = 1e-10  # rad (issue 12: no LINNOR defect above it on any test mesh)
 SPHERE = 4.0 / 3.0 * np.pi
 
 

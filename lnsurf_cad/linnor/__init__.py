@@ -16,7 +16,7 @@ Typical use::
 Core code: numpy/scipy only (no OCP).
 """
 
-from .build import CONSISTENCY_TOL, interpolate_linnor
+from .build import interpolate_linnor
 from .checks import (
     LinnorExactness,
     description_edge_gap,
@@ -24,6 +24,7 @@ from .checks import (
     enclosed_volume,
     measure_linnor,
 )
+from .solve import CONSISTENCY_TOL
 from .surface import LinnorSurface
 from .topology import Grid
 
