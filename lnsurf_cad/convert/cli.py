@@ -31,7 +31,9 @@ def register(subparsers) -> None:
         "patches cannot represent (parabolic: planes, cylinders, developables) are kept as "
         "they are, with their exact analytic offsets where OCCT has them.",
     )
-    p.add_argument("input", help="STEP (.step/.stp) or BREP (.brep/.brp) file")
+    p.add_argument("input", help="STEP (.step/.stp) or BREP (.brep/.brp) file, or a mesh "
+                   "(.obj/.ply/.stl: a scan, approximated within --tol by an LN surface on "
+                   "far fewer vertices)")
     p.add_argument("-o", "--output", required=True, help="output STEP file")
     p.add_argument("--tol", type=float, required=True,
                    help="maximum deviation from the faces (model units), both directions")
@@ -132,6 +134,20 @@ def run(args) -> int:
     out = Path(args.output)
     check_output(out, [args.input], STEP_SUFFIXES, "STEP")
     times: dict[str, float] = {}
+    from ..cli import _Progress
+    from ..scan.cli import is_mesh
+
+    if is_mesh(args.input):
+        if args.faces or args.window or args.keep_analytic:
+            raise InputError("--faces, --window and --keep-analytic apply to CAD faces, "
+                             "not to a mesh")
+        from ..scan import cli as scan_cli
+
+        prog = _Progress(not args.quiet)
+        try:
+            return scan_cli.run(args, out, times, prog)
+        finally:
+            prog.close()
     t = time.perf_counter()
     shape = read_shape(args.input)
     faces = parse_faces(args.faces)
@@ -150,9 +166,6 @@ def run(args) -> int:
     else:
         src = OccShape(shape, faces, label)
     times["read"] = time.perf_counter() - t
-
-    from ..cli import _Progress
-
     prog = _Progress(not args.quiet)
     try:
         return _run(args, src, label, out, times, prog)

@@ -1,0 +1,327 @@
+"""Dense scans within a tolerance: an LN surface on far fewer vertices than the scan.
+
+:func:`convert_mesh` chooses its own vertices, as ``convert`` does for CAD faces:
+
+1. clean the scan (:func:`lnsurf_cad.clean_mesh`: duplicates, seams, non-manifold
+   sheets, orientation, normals estimated where missing);
+2. a smooth reference for positions and normals (:mod:`.reference`, MLS quadrics over
+   about 30 scan vertices, robust to scan noise);
+3. decimate the scan to a target number of triangles (quadric error metrics,
+   ``fast_simplification``) and move the kept vertices onto the
+   reference, with the reference normals;
+4. build the LN surface through them (:func:`lnsurf_cad.interpolate`: creases, fallback
+   elements, certified regularity);
+5. measure the deviation both ways against the **input mesh** (:mod:`.distance`): every
+   scan vertex to the LN surface (a fine tessellation plus its measured chordal
+   error, an upper bound) and LN samples to the scan's triangles;
+6. where the deviation exceeds the tolerance, or elements fold, bisect the longest
+   edge of those triangles (:mod:`.refine`, conforming), move the new points onto the
+   reference, and repeat.
+
+Each stage is a function over the small :class:`_Run` state.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConstructionError, InputError
+from .distance import TriangleSet, closest_on_triangles
+from .reference import SmoothReference
+from .refine import bisect_longest_edges
+
+#: barycentric levels of the LN samples (per sub-patch) for the deviation
+SAMPLE_LEVEL = 8
+#: the first target: input triangles / FIRST_REDUCTION (at least MIN_TRIANGLES)
+FIRST_REDUCTION = 20
+MIN_TRIANGLES = 100
+#: rounds with folded elements (refined around them) before giving up
+FOLD_ROUNDS = 4
+
+
+@dataclass(frozen=True)
+class Round:
+    """One refinement round: target and result (deviations absolute, nan: no surface)."""
+
+    target: int
+    triangles: int
+    elements: int
+    to_surface: float
+    to_scan: float
+    seconds: float
+    failure: str = ""
+    not_regular: int = 0
+
+
+@dataclass(frozen=True)
+class ScanConversion:
+    """The result of :func:`convert_mesh`.
+
+    Attributes:
+        surface: the LN surface (:class:`lnsurf_cad.ln.surface.LNSurface`).
+        mesh: the mesh it interpolates (decimated scan on the reference, with normals).
+        input_vertices, input_triangles: of the cleaned scan.
+        tol: the tolerance (absolute).
+        to_surface: max distance from a scan vertex to the surface (upper bound).
+        to_scan: max distance from a surface sample to the scan's triangles.
+        rounds: every round, the last one the result.
+        seconds: total time.
+        notes: cleaning of the scan.
+    """
+
+    surface: object
+    mesh: object
+    input_vertices: int
+    input_triangles: int
+    tol: float
+    to_surface: float
+    to_scan: float
+    rounds: tuple[Round, ...]
+    seconds: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def within_tolerance(self) -> bool:
+        return max(self.to_surface, self.to_scan) <= self.tol
+
+    @property
+    def reduction(self) -> float:
+        """Input triangles per output element."""
+        return self.input_triangles / max(self.surface.n_elements, 1)
+
+
+@dataclass
+class _Run:
+    """State of one conversion: the cleaned scan, its reference and triangles."""
+
+    scan: object
+    reference: SmoothReference
+    triangles: TriangleSet
+    tol: float
+    size: float
+    rounds: list = field(default_factory=list)
+    best: tuple | None = None  # (surface, cleaned mesh, Deviation) of the closest round
+
+
+def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int = 8,
+                 max_triangles: int | None = None, time_limit: float | None = None,
+                 progress=None) -> ScanConversion:
+    """LN surface within ``tol`` of a scanned mesh, through vertices it chooses itself.
+
+    Args:
+        mesh: a :class:`lnsurf_cad.Mesh` (a scan: normals optional).
+        tol: largest deviation, absolute, measured both ways against the input mesh.
+        start: triangles of the first decimation (default: input / 20, at least 100).
+        max_rounds: rounds (build, measure, refine) at most.
+        max_triangles: stop refining at this many triangles (default: the input's).
+        time_limit: seconds after which no new round is started.
+        progress: optional callable(stage: str, fraction: float).
+
+    Returns:
+        :class:`ScanConversion` (check ``within_tolerance``: the last round's deviation
+        is measured and reported either way).
+
+    Raises:
+        InputError: an unusable mesh or tolerance; ConstructionError: no round gave a
+        regular surface.
+    """
+    t0 = time.perf_counter()
+    report = progress or (lambda s, f: None)
+    if not np.isfinite(tol) or tol <= 0:
+        raise InputError(f"--tol must be a positive distance, not {tol!r}")
+    report("scan reference", 0.0)
+    run = _start(mesh, tol)
+    n_in = len(run.scan.faces)
+    cap = int(min(max_triangles or n_in, n_in))
+    target = int(min(cap, max(start or n_in // FIRST_REDUCTION, MIN_TRIANGLES)))
+    V, F = _decimate(run.scan, target)
+    X, N = _on_reference(run, V)
+    for k in range(max_rounds):
+        report(f"round {k + 1}: {len(F)} triangles", min(0.9, 0.1 + 0.8 * k / max_rounds))
+        r, marked, surface = _round(run, X, F, N)
+        run.rounds.append(r)
+        if not len(marked) or len(surface.faces) >= cap:
+            break
+        folding = sum(1 for q in run.rounds if q.not_regular)
+        if r.not_regular and (run.best is not None or folding >= FOLD_ROUNDS):
+            break  # refining made elements fold, or does not cure the folds: keep the best
+        if time_limit is not None and time.perf_counter() - t0 > time_limit:
+            break
+        X, F, N = _refine(run, surface, marked)
+    if run.best is None:
+        raise ConstructionError(f"{_src(mesh)}no regular LN surface in {len(run.rounds)} "
+                                f"round(s): {run.rounds[-1].failure}")
+    surface, dmesh, dev = run.best
+    report("done", 1.0)
+    return ScanConversion(surface=surface, mesh=dmesh, input_vertices=len(run.scan.vertices),
+                          input_triangles=n_in, tol=float(tol), to_surface=dev.to_surface,
+                          to_scan=dev.to_scan, rounds=tuple(run.rounds),
+                          seconds=time.perf_counter() - t0, notes=tuple(run.scan.notes))
+
+
+def _src(mesh) -> str:
+    s = getattr(mesh, "source", "") or ""
+    return f"{s}: " if s else ""
+
+
+def _start(mesh, tol: float) -> _Run:
+    """Stages 1-2: cleaned scan, reference, triangles for the distances."""
+    from .. import clean_mesh
+
+    scan = clean_mesh(mesh)
+    V, F = np.asarray(scan.vertices, float), np.asarray(scan.faces, np.int64)
+    if len(F) < 4:
+        raise InputError(f"{_src(mesh)}a scan needs at least 4 triangles, not {len(F)}")
+    normals = _vertex_normals(scan)
+    ref = SmoothReference.from_mesh(V, F, normals)
+    size = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    return _Run(scan=scan, reference=ref, triangles=TriangleSet.of(V, F), tol=float(tol),
+                size=size)
+
+
+def _vertex_normals(scan) -> np.ndarray:
+    """One unit normal per scan vertex (the mean of its corner normals at creases)."""
+    N = np.asarray(scan.normals, dtype=float)
+    cn = getattr(scan, "corner_normals", None)
+    if cn is None:
+        return N
+    acc = np.zeros_like(N)
+    for k in range(3):
+        np.add.at(acc, scan.faces[:, k], cn[:, k])
+    n = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.where(n > 0, acc / np.where(n > 0, n, 1.0), N)
+
+
+def _round(run: _Run, X, F, N):
+    """Stages 4-5 on one mesh: build, measure.  Returns (round, elements to refine, the
+    surface): the folded elements, else those beyond the tolerance; the surface's own
+    vertices and faces (it may have inserted vertices) are the next round's mesh."""
+    from .. import clean_mesh, interpolate
+    from ..ln.surface import BAD_STATUS
+    from ..mesh import Mesh
+
+    t = time.perf_counter()
+    dmesh = clean_mesh(Mesh.from_arrays(X, F, N, source=getattr(run.scan, "source", "")))
+    surface = interpolate(dmesh, allow_folds=True)
+    bad = np.flatnonzero(np.isin(surface.status, BAD_STATUS))
+    if len(bad):  # the folded elements and their neighbours
+        near_bad = np.flatnonzero(np.isin(surface.faces, surface.faces[bad]).any(axis=1))
+        return (Round(len(F), surface.n_elements, surface.n_elements, np.nan, np.nan,
+                      time.perf_counter() - t,
+                      failure=f"{len(bad)} of {surface.n_elements} elements not regular",
+                      not_regular=len(bad)), near_bad, surface)
+    dev = deviation(surface, run.scan, run.triangles)
+    if run.best is None or dev.worst < run.best[2].worst:
+        run.best = (surface, dmesh, dev)
+    marked = np.flatnonzero(dev.per_element > run.tol)
+    return (Round(len(F), len(surface.faces), surface.n_elements, dev.to_surface,
+                  dev.to_scan, time.perf_counter() - t), marked, surface)
+
+
+def _refine(run: _Run, surface, marked):
+    """Bisect the longest edge of the marked elements' triangles; the new points go onto
+    the reference, with its normals."""
+    V = np.asarray(surface.vertices, float)
+    new, F = bisect_longest_edges(V, surface.faces, marked)
+    Xn, Nn = _on_reference(run, new)
+    return np.concatenate([V, Xn]), F, np.concatenate([surface.normals, Nn])
+
+
+def _on_reference(run: _Run, points):
+    """Points moved onto the reference, with its normals; where the reference is more
+    than tol / 4 from the scan (a feature its quadrics smooth away) the point goes to
+    the nearest point of the scan instead (the normal stays the reference's)."""
+    X, N = run.reference.project(points)
+    d, tri = run.triangles.closest(X)
+    far = d > 0.25 * run.tol
+    if far.any():
+        T = run.triangles
+        A, B, C = (T.vertices[T.faces[tri[far], i]] for i in range(3))
+        X[far] = closest_on_triangles(X[far], A, B, C)
+    return X, N
+
+
+def _decimate(scan, target: int):
+    """Quadric-error decimation of the scan to about ``target`` triangles (borders may move:
+    keeping every border vertex of a scan with holes made far more elements fold)."""
+    try:
+        import fast_simplification
+    except ImportError as e:  # pragma: no cover
+        raise InputError("converting a mesh needs the package fast-simplification "
+                         "(pip install fast-simplification)") from e
+    V = np.ascontiguousarray(scan.vertices, dtype=float)
+    F = np.ascontiguousarray(scan.faces, dtype=np.int32)
+    if target >= len(F):
+        return V, np.asarray(F, dtype=np.int64)
+    Vd, Fd = fast_simplification.simplify(V, F, target_count=int(target))
+    return np.asarray(Vd, float), np.asarray(Fd, np.int64)
+
+
+# ---------------------------------------------------------------------- deviation
+
+
+def _triangle_grid(n: int):
+    """Barycentric points (i, j, n-i-j)/n and the small triangles between them."""
+    pts = [(i, j, n - i - j) for i in range(n, -1, -1) for j in range(n - i, -1, -1)]
+    index = {p: k for k, p in enumerate(pts)}
+    tris = []
+    for i in range(n):
+        for j in range(n - i):
+            a, b, c = index[(i + 1, j, n - i - j - 1)], index[(i, j + 1, n - i - j - 1)], \
+                index[(i, j, n - i - j)]
+            tris.append((a, b, c))
+            if i + j < n - 1:
+                d = index[(i + 1, j + 1, n - i - j - 2)]
+                tris.append((a, d, b))
+    return np.array(pts, float) / n, np.array(tris, np.int64)
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """Deviation of an LN surface from a scan, both ways (absolute).
+
+    Attributes:
+        to_surface: max distance from a scan vertex to the surface (upper bound: to a
+            tessellation, plus its chordal error measured at its triangles' centres).
+        to_scan: max distance from a surface sample to the scan's triangles.
+        per_element: (E,) the larger of the two over each element (scan vertices are
+            attributed to the element nearest to them).
+    """
+
+    to_surface: float
+    to_scan: float
+    per_element: np.ndarray
+
+    @property
+    def worst(self) -> float:
+        return max(self.to_surface, self.to_scan)
+
+
+def deviation(surface, scan, triangles: TriangleSet | None = None,
+              level: int = SAMPLE_LEVEL) -> Deviation:
+    """:class:`Deviation` of the surface from the scan: scan vertices to a tessellation of
+    every sub-patch at ``level`` (plus its chordal error), and the tessellation's points
+    to the scan's triangles."""
+    from ..bernstein import tri_eval
+
+    rst, small = _triangle_grid(level)
+    P = surface.patches.reshape(-1, 15, 3)
+    X = tri_eval(P, rst, 4)  # (S, M, 3)
+    centre = tri_eval(P, rst[small].mean(axis=1), 4)  # surface at the small triangles' centres
+    chord = float(np.linalg.norm(centre - X[:, small].mean(axis=2), axis=-1).max())
+    S, M = X.shape[:2]
+    faces = (small[None, :, :] + (np.arange(S) * M)[:, None, None]).reshape(-1, 3)
+    tess = TriangleSet.of(X.reshape(-1, 3), faces)
+    used = np.unique(np.asarray(scan.faces))
+    d_in, near = tess.closest(np.asarray(scan.vertices, float)[used])
+    tri = triangles or TriangleSet.of(scan.vertices, scan.faces)
+    d_out = tri.distance(X.reshape(-1, 3)).reshape(S, M)
+    E = surface.n_elements
+    per = d_out.max(axis=1).reshape(E, 3).max(axis=1)
+    element_of_tri = np.repeat(np.arange(S) // 3, len(small))
+    np.maximum.at(per, element_of_tri[near], d_in + chord)
+    return Deviation(to_surface=float(d_in.max()) + chord, to_scan=float(d_out.max()),
+                     per_element=per)

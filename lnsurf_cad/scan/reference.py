@@ -1,0 +1,95 @@
+"""A smooth reference surface of a scanned mesh: moving-least-squares quadric fits.
+
+A point X is projected onto the scan by fitting, in the frame of the weighted mean
+normal n of its k nearest scan vertices, the height function
+
+    z = c_0 x² + c_1 x y + c_2 y² + c_3 x + c_4 y + c_5
+
+by least squares with Gaussian weights exp(−(|P_i − X| / 0.6 h)²) (h: distance to the
+k-th neighbour, coordinates scaled by h), and moving X by c_5 along n; three such steps.
+The reference normal is the fitted height field's, (−c_3, −c_4, 1) in that frame.  The
+fit over k ≈ 12 vertices (about two rings) averages out scan noise of the order of
+the vertex spacing while following curvature (quadratic precision: points of a quadric
+sampled densely are reproduced up to the sampling's round-off).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+#: neighbours of a fit
+NEIGHBOURS = 12
+#: projection steps
+STEPS = 3
+
+
+def area_weighted_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(V, 3) unit vertex normals, the sums of the adjacent faces' area vectors."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    N = np.zeros_like(V, dtype=float)
+    for k in range(3):
+        np.add.at(N, F[:, k], fn)
+    n = np.linalg.norm(N, axis=1, keepdims=True)
+    return N / np.where(n > 0, n, 1.0)
+
+
+@dataclass(frozen=True)
+class SmoothReference:
+    """MLS projection onto a scan (module docstring).
+
+    Attributes:
+        points: (P, 3) scan vertices; normals: (P, 3) their unit normals (orientation).
+        tree: k-d tree of the points.
+        neighbours: k of the fits.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    tree: cKDTree
+    neighbours: int = NEIGHBOURS
+
+    @classmethod
+    def from_mesh(cls, vertices, faces, normals=None, neighbours: int = NEIGHBOURS):
+        """Reference of a triangle mesh (normals: given per vertex, else area-weighted)."""
+        V = np.asarray(vertices, dtype=float)
+        F = np.asarray(faces, dtype=np.int64)
+        used = np.unique(F)
+        N = area_weighted_normals(V, F) if normals is None else np.asarray(normals, float)
+        return cls(points=V[used], normals=N[used], tree=cKDTree(V[used]),
+                   neighbours=int(min(neighbours, len(used))))
+
+    def project(self, X, chunk: int = 20000) -> tuple[np.ndarray, np.ndarray]:
+        """Points X (M, 3) moved onto the reference, and the reference normals there."""
+        X = np.asarray(X, dtype=float)
+        out, nrm = np.empty_like(X), np.empty_like(X)
+        for s in range(0, len(X), chunk):
+            out[s:s + chunk], nrm[s:s + chunk] = self._project(X[s:s + chunk])
+        return out, nrm
+
+    def _project(self, X):
+        k = self.neighbours
+        for _ in range(STEPS):
+            d, idx = self.tree.query(X, k)
+            d, idx = d.reshape(len(X), k), idx.reshape(len(X), k)
+            h = np.maximum(d[:, -1:], 1e-300)
+            w = np.exp(-(d / (0.6 * h)) ** 2)
+            n = np.einsum("pk,pkd->pd", w, self.normals[idx])
+            n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+            helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+            e1 = np.cross(n, helper)
+            e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+            e2 = np.cross(n, e1)
+            D = (self.points[idx] - X[:, None, :]) / h[:, :, None]
+            x = np.einsum("pkd,pd->pk", D, e1)
+            y = np.einsum("pkd,pd->pk", D, e2)
+            z = np.einsum("pkd,pd->pk", D, n)
+            A = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=-1)
+            Aw = A * w[..., None]
+            G = np.einsum("pki,pkj->pij", Aw, A) + 1e-9 * np.eye(6)
+            c = np.linalg.solve(G, np.einsum("pki,pk->pi", Aw, z)[..., None])[..., 0]
+            X = X + (c[:, 5] * h[:, 0])[:, None] * n
+        normal = n - c[:, 3:4] * e1 - c[:, 4:5] * e2
+        return X, normal / np.linalg.norm(normal, axis=1, keepdims=True)

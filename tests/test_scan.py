@@ -1,0 +1,179 @@
+"""Scans within a tolerance (issue 14): ``convert_mesh`` and ``lnsurf-cad convert SCAN``.
+
+Synthetic noisy scans of an ellipsoid (known truth: the deviation from the true surface
+is measured too), under a random similarity; the parts checked alone: distances to
+triangles against brute-force sampling, the conforming bisection, the MLS reference on a
+quadric and under noise.  The real bunnies are measured in ``benchmarks/bench_scan.py``
+(they do not reach the tolerance yet: see the README).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from shapes import icosphere, random_similarity
+
+from lnsurf_cad.mesh import Mesh
+from lnsurf_cad.scan import SmoothReference, convert_mesh
+from lnsurf_cad.scan.distance import TriangleSet, closest_on_triangles
+from lnsurf_cad.scan.refine import bisect_longest_edges
+
+AXES = np.array([1.0, 1.4, 0.8])
+
+
+def noisy_ellipsoid(level=4, noise=1e-4, motion=None):
+    """Icosphere on the ellipsoid with axes AXES, vertices moved by Gaussian noise of
+    ``noise`` × size, no normals (a scan).  Returns (mesh, size, truth distance)."""
+    V, F, _ = icosphere(level)
+    V = V * AXES
+    size = float(np.linalg.norm(V.max(0) - V.min(0)))
+    V = V + np.random.default_rng(0).normal(scale=noise * size, size=V.shape)
+    R, t, s = motion if motion is not None else (np.eye(3), np.zeros(3), 1.0)
+
+    def truth(X):
+        """Distance of points X (moved frame) to the ellipsoid, to first order."""
+        u = ((X - t) @ R) / s / AXES
+        g = np.linalg.norm(u / AXES, axis=1)  # |∇| of |u|² / 2 over the axes
+        return s * np.abs(np.linalg.norm(u, axis=1) ** 2 - 1) / (2 * g)
+
+    return Mesh.from_arrays(s * V @ R.T + t, F), s * size, truth
+
+
+def test_closest_point_on_triangles():
+    rng = np.random.default_rng(4)
+    n = 3000
+    A, B, C, P = (rng.normal(size=(n, 3)) for _ in range(4))
+    d = np.linalg.norm(closest_on_triangles(P, A, B, C) - P, axis=1)
+    g = np.linspace(0, 1, 121)
+    u, v = np.meshgrid(g, g)
+    inside = (u + v) <= 1
+    u, v = u[inside], v[inside]
+    X = A[:, None] + u[None, :, None] * (B - A)[:, None] + v[None, :, None] * (C - A)[:, None]
+    sampled = np.linalg.norm(X - P[:, None], axis=2).min(axis=1)
+    assert np.all(d <= sampled + 1e-12)  # never farther than a point of the triangle
+    assert np.all(sampled - d <= 0.02 * np.linalg.norm(B - A, axis=1).max())
+    # and the set query agrees with the pairwise one
+    V, F, _ = icosphere(3)
+    ts = TriangleSet.of(V, F)
+    Q = rng.normal(size=(500, 3)) * 1.5
+    tri = V[F]
+    brute = np.min([np.linalg.norm(closest_on_triangles(
+        Q, *(np.broadcast_to(tri[f, i], Q.shape) for i in range(3))) - Q, axis=1)
+        for f in range(len(F))], axis=0)
+    assert np.abs(ts.distance(Q) - brute).max() <= 1e-14
+
+
+def test_bisection_is_conforming():
+    V, F, _ = icosphere(2)
+    marked = np.random.default_rng(1).choice(len(F), 60, replace=False)
+    new, F2 = bisect_longest_edges(V, F, marked)
+    V2 = np.concatenate([V, new])
+    assert len(F2) > len(F) + 60
+    # closed and consistently oriented: every directed edge once, its reverse once
+    e = np.concatenate([F2[:, [0, 1]], F2[:, [1, 2]], F2[:, [2, 0]]])
+    keys = {tuple(x) for x in e.tolist()}
+    assert len(keys) == len(e) and all((b, a) in keys for a, b in keys)
+    # flat subdivision: the polyhedron is unchanged (same area, same volume)
+    def area_volume(V, F):
+        a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+        return (np.linalg.norm(np.cross(b - a, c - a), axis=1).sum() / 2,
+                np.einsum("ij,ij->", a, np.cross(b, c)) / 6)
+    assert np.allclose(area_volume(V, F), area_volume(V2, F2), rtol=1e-13)
+
+
+def test_reference_on_a_quadric_and_under_noise():
+    x, y = np.meshgrid(np.linspace(-1, 1, 60), np.linspace(-1, 1, 60), indexing="ij")
+
+    def f(x, y):
+        return 0.3 * x * x - 0.2 * y * y + 0.1 * x * y
+
+    V = np.stack([x, y, f(x, y)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(59), np.arange(59), indexing="ij")
+    a = (i * 60 + j).ravel()
+    F = np.concatenate([np.stack([a, a + 60, a + 61], 1), np.stack([a, a + 61, a + 1], 1)])
+    q = np.random.default_rng(2).uniform(-0.8, 0.8, (200, 2))
+    start = np.stack([q[:, 0], q[:, 1], f(q[:, 0], q[:, 1]) + 0.01], -1)
+    X, N = SmoothReference.from_mesh(V, F).project(start)
+    assert np.abs(X[:, 2] - f(X[:, 0], X[:, 1])).max() <= 1e-5
+    n_true = np.stack([-(0.6 * X[:, 0] + 0.1 * X[:, 1]), 0.4 * X[:, 1] - 0.1 * X[:, 0],
+                       np.ones(len(X))], -1)
+    n_true /= np.linalg.norm(n_true, axis=1, keepdims=True)
+    assert np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", N, n_true), -1, 1))).max() < 0.05
+    # noisy samples: the projection is closer to the true surface than the samples (away
+    # from the border; 12 neighbours for 6 coefficients trade noise for features)
+    Vn = V + np.random.default_rng(3).normal(scale=2e-3, size=V.shape)
+    Xn, _ = SmoothReference.from_mesh(Vn, F).project(Vn)
+    inner = np.abs(V[:, :2]).max(axis=1) < 0.9
+    raw = np.abs(Vn[inner, 2] - f(Vn[inner, 0], Vn[inner, 1]))
+    fit = np.abs(Xn[inner, 2] - f(Xn[inner, 0], Xn[inner, 1]))
+    print(f"\nMLS reference: rms height error {np.sqrt(np.mean(fit**2)):.2e} from noise "
+          f"{np.sqrt(np.mean(raw**2)):.2e}")
+    assert np.sqrt(np.mean(fit**2)) < 0.75 * np.sqrt(np.mean(raw**2))
+
+
+def test_noisy_ellipsoid_within_tolerance():
+    """A scan of 5,120 triangles with noise 1e-4 × size, moved by a similarity: within
+    tol = 1e-3 × size both ways, at least 10× fewer elements, regular, G¹, and within
+    the tolerance of the true ellipsoid too."""
+    from lnsurf_cad.bernstein import tri_eval
+    from lnsurf_cad.checks import measure_ln
+    from lnsurf_cad.ln.surface import BAD_STATUS
+
+    mesh, size, truth = noisy_ellipsoid(motion=random_similarity(8))
+    tol = 1e-3 * size
+    res = convert_mesh(mesh, tol)
+    s = res.surface
+    assert res.within_tolerance and max(res.to_surface, res.to_scan) <= tol
+    assert res.reduction >= 10 and res.input_triangles == 5120
+    assert not np.isin(s.status, BAD_STATUS).any()
+    m = measure_ln(s)
+    assert m.g1_angle <= 1e-8 and m.interpolation_error <= 1e-9
+    X = tri_eval(s.patches.reshape(-1, 15, 3),
+                 np.random.default_rng(5).dirichlet(np.ones(3), 30), 4).reshape(-1, 3)
+    assert truth(X).max() <= tol
+    # the reported deviation is the measured one: an independent sample to the scan
+    scan = TriangleSet.of(mesh.vertices, mesh.faces)
+    assert scan.distance(X).max() <= res.to_scan * (1 + 1e-9) + 1e-12
+
+
+def test_refinement_rounds_reach_a_tight_tolerance():
+    """Starting coarse (100 triangles) at tol = 5e-4 × size, the local bisection rounds
+    get within the tolerance, and every round is recorded."""
+    mesh, size, _ = noisy_ellipsoid(noise=2e-5)
+    res = convert_mesh(mesh, 5e-4 * size, start=100)
+    assert len(res.rounds) >= 2 and res.within_tolerance
+    assert res.rounds[0].triangles < res.rounds[-1].triangles
+    assert max(res.rounds[0].to_surface, res.rounds[0].to_scan) > 5e-4 * size
+
+
+def test_cli_convert_scan(tmp_path):
+    pytest.importorskip("OCP")
+    from lnsurf_cad import occ
+
+    mesh, size, _ = noisy_ellipsoid()
+    obj = tmp_path / "scan.obj"
+    obj.write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in mesh.vertices.tolist())
+                   + "".join(f"f {a} {b} {c}\n" for a, b, c in (mesh.faces + 1).tolist()))
+    out = tmp_path / "scan.step"
+    cmd = [sys.executable, "-m", "lnsurf_cad.cli", "convert", str(obj), "-o", str(out),
+           "--tol", f"{1e-3 * size!r}", "--offset", "0.05"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    for key in ("5120 triangles", "fewer than the scan's triangles", "within",
+                "exact rational on 100.0 %", "MB STEP, peak memory"):
+        assert key in r.stdout, (key, r.stdout)
+    bodies = dict(occ.read_step(out))
+    assert set(bodies) == {"base", "offset 0.05"}
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    assert all(BRepCheck_Analyzer(b).IsValid() for b in bodies.values())
+    # CAD-face options are refused for a mesh, in one line, nothing written
+    bad = tmp_path / "bad.step"
+    r = subprocess.run(cmd[:4] + [str(obj), "-o", str(bad), "--tol", "0.01", "--faces", "1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "apply to CAD faces" in r.stderr
+    assert not os.path.exists(bad)
