@@ -39,11 +39,11 @@ def synthetic(level: int, path: str) -> float:
     return size
 
 
-def run(path: str, tol: float, out: str) -> dict:
+def run(path: str, tol: float, out: str, offset: bool = True) -> dict:
     t = time.perf_counter()
+    extra = ["--offset", repr(10 * tol)] if offset else []
     r = subprocess.run([sys.executable, "-m", "lnsurf_cad.cli", "convert", path, "-o", out,
-                        "--tol", repr(tol), "--offset", repr(10 * tol)],
-                       capture_output=True, text=True)
+                        "--tol", repr(tol), *extra], capture_output=True, text=True)
     wall = time.perf_counter() - t
     so = r.stdout
     g = {"code": r.returncode, "s": wall, "err": r.stderr.strip().splitlines()[-1:]}
@@ -63,6 +63,7 @@ def main() -> None:
     ap.add_argument("--levels", default="4,5,6")
     ap.add_argument("--real", action="store_true")
     ap.add_argument("--rel-tol", type=float, default=1e-3)
+    ap.add_argument("--no-offset", action="store_true", help="base surface only (large scans)")
     args = ap.parse_args()
     tmp = tempfile.mkdtemp()
     rows = ["| scan | triangles in | elements out | reduction | deviation scan→LN / LN→scan "
@@ -79,7 +80,7 @@ def main() -> None:
             V = np.asarray(lnsurf_cad.read_mesh(p).vertices)
             cases.append((name, p, float(np.linalg.norm(V.max(0) - V.min(0)))))
     for name, path, size in cases:
-        g = run(path, args.rel_tol * size, os.path.join(tmp, "out.step"))
+        g = run(path, args.rel_tol * size, os.path.join(tmp, "out.step"), not args.no_offset)
         dev = ("–" if g["d1"] == "–"
                else f"{float(g['d1']) / size:.1e} / {float(g['d2']) / size:.1e}")
         note = "" if g["code"] == 0 else f" ({g['err'][0][:80] if g['err'] else ''})"

@@ -32,7 +32,7 @@ def run(args, out_path, times, prog) -> int:
     from .pipeline import convert_mesh
 
     t = time.perf_counter()
-    mesh = read_mesh(args.input)
+    mesh = read_mesh(args.input, normal_tol=0.0)  # the scan's normals only orient the fits
     times["read"] = time.perf_counter() - t
     t = time.perf_counter()
     res = convert_mesh(mesh, args.tol, max_triangles=args.max_elements,

@@ -70,11 +70,11 @@ class TriangleSet:
         r = float(np.linalg.norm(V[F] - c[:, None, :], axis=2).max()) if len(F) else 0.0
         return cls(vertices=V, faces=F, centres=c, radius=r, tree=cKDTree(c))
 
-    def distance(self, points, k: int = 16, chunk: int = 20000) -> np.ndarray:
+    def distance(self, points, k: int = 8, chunk: int = 20000) -> np.ndarray:
         """(M,) distance of every point to the triangles (see :meth:`closest`)."""
         return self.closest(points, k, chunk)[0]
 
-    def closest(self, points, k: int = 16, chunk: int = 20000):
+    def closest(self, points, k: int = 8, chunk: int = 20000):
         """(M,) distance of every point to the triangles and (M,) the nearest triangle.
 
         The k triangles with the nearest centres are tested; a point whose result could

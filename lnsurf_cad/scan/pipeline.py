@@ -171,7 +171,9 @@ def _start(mesh, tol: float) -> _Run:
     """Stages 1-2: cleaned scan, reference, triangles for the distances."""
     from .. import clean_mesh
 
-    scan = clean_mesh(mesh)
+    # normal_tol 0: no normals chosen for the scan's own edge curves (the reference gives
+    # the normals; fitting them for every scan vertex is the slow part of the cleaning)
+    scan = clean_mesh(mesh, normal_tol=0.0)
     V, F = np.asarray(scan.vertices, float), np.asarray(scan.faces, np.int64)
     if len(F) < 4:
         raise InputError(f"{_src(mesh)}a scan needs at least 4 triangles, not {len(F)}")
@@ -284,8 +286,9 @@ class Deviation:
     """Deviation of an LN surface from a scan, both ways (absolute).
 
     Attributes:
-        to_surface: max distance from a scan vertex to the surface (upper bound: to a
-            tessellation, plus its chordal error measured at its triangles' centres).
+        to_surface: max distance from a scan vertex to the surface (to a tessellation,
+            plus the chordal error of the small triangle nearest to it, measured at
+            that triangle's centre).
         to_scan: max distance from a surface sample to the scan's triangles.
         per_element: (E,) the larger of the two over each element (scan vertices are
             attributed to the element nearest to them).
@@ -311,17 +314,18 @@ def deviation(surface, scan, triangles: TriangleSet | None = None,
     P = surface.patches.reshape(-1, 15, 3)
     X = tri_eval(P, rst, 4)  # (S, M, 3)
     centre = tri_eval(P, rst[small].mean(axis=1), 4)  # surface at the small triangles' centres
-    chord = float(np.linalg.norm(centre - X[:, small].mean(axis=2), axis=-1).max())
+    chord = np.linalg.norm(centre - X[:, small].mean(axis=2), axis=-1).ravel()
     S, M = X.shape[:2]
     faces = (small[None, :, :] + (np.arange(S) * M)[:, None, None]).reshape(-1, 3)
     tess = TriangleSet.of(X.reshape(-1, 3), faces)
     used = np.unique(np.asarray(scan.faces))
     d_in, near = tess.closest(np.asarray(scan.vertices, float)[used])
+    d_in = d_in + chord[near]  # + the chordal error of the nearest small triangle
     tri = triangles or TriangleSet.of(scan.vertices, scan.faces)
     d_out = tri.distance(X.reshape(-1, 3)).reshape(S, M)
     E = surface.n_elements
     per = d_out.max(axis=1).reshape(E, 3).max(axis=1)
     element_of_tri = np.repeat(np.arange(S) // 3, len(small))
-    np.maximum.at(per, element_of_tri[near], d_in + chord)
-    return Deviation(to_surface=float(d_in.max()) + chord, to_scan=float(d_out.max()),
+    np.maximum.at(per, element_of_tri[near], d_in)
+    return Deviation(to_surface=float(d_in.max()), to_scan=float(d_out.max()),
                      per_element=per)
