@@ -147,7 +147,8 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
             break
         folding = sum(1 for q in run.rounds if q.not_regular)
         if r.not_regular and (run.best is not None or folding >= FOLD_ROUNDS):
-            break  # refining made elements fold, or does not cure the folds: keep the best
+            break  # refining made elements fold (measured on the bunnies: it does not cure
+            # them there), or does not cure the folds of the first rounds: keep the best
         if time_limit is not None and time.perf_counter() - t0 > time_limit:
             break
         X, F, N = _refine(run, surface, marked)

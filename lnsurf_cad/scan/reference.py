@@ -6,7 +6,9 @@ normal n of its k nearest scan vertices, the height function
     z = c_0 x² + c_1 x y + c_2 y² + c_3 x + c_4 y + c_5
 
 by least squares with Gaussian weights exp(−(|P_i − X| / 0.6 h)²) (h: distance to the
-k-th neighbour, coordinates scaled by h), and moving X by c_5 along n; three such steps.
+k-th neighbour, coordinates scaled by h; neighbours whose normals turn away from the
+nearest vertex's are on another sheet, as at thin parts, and get no weight), and moving
+X by c_5 along n; three such steps.
 The reference normal is the fitted height field's, (−c_3, −c_4, 1) in that frame.  The
 fit over k ≈ 12 vertices (about two rings) averages out scan noise of the order of
 the vertex spacing while following curvature (quadratic precision: points of a quadric
@@ -24,6 +26,9 @@ from scipy.spatial import cKDTree
 NEIGHBOURS = 12
 #: projection steps
 STEPS = 3
+#: neighbours whose normal makes a cosine below this with the nearest vertex's belong to
+#: another sheet of the surface and are left out of the fit
+SAME_SHEET = 0.3
 
 
 def area_weighted_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -76,7 +81,11 @@ class SmoothReference:
             d, idx = d.reshape(len(X), k), idx.reshape(len(X), k)
             h = np.maximum(d[:, -1:], 1e-300)
             w = np.exp(-(d / (0.6 * h)) ** 2)
-            n = np.einsum("pk,pkd->pd", w, self.normals[idx])
+            # only the sheet of the nearest vertex: at thin parts (ears, fins) the nearest
+            # points include the other side, whose normals point the other way
+            Ni = self.normals[idx]
+            w = w * (np.einsum("pkd,pd->pk", Ni, Ni[:, 0]) > SAME_SHEET)
+            n = np.einsum("pk,pkd->pd", w, Ni)
             n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
             helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
             e1 = np.cross(n, helper)
