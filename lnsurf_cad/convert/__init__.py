@@ -14,11 +14,18 @@ For CadQuery / build123d scripts::
     print(res.summary())
     off = res.offset(2.0)                         # exact rational offset (LNOffset)
     shell = res.to_occ()                          # TopoDS_Shell of the LN base surface
+
+For scans (meshes), :func:`convert_mesh` (from :mod:`lnsurf_cad.scan`)::
+
+    from lnsurf_cad.convert import convert_mesh
+    res = convert_mesh(lnsurf_cad.read_mesh("scan.ply"), tol=0.05)
+    res.surface, res.to_surface, res.to_scan, res.within_tolerance
 """
 
 from __future__ import annotations
 
 from ..errors import ConstructionError
+from ..scan import convert_mesh
 from .curvature import PARABOLIC_EPS, CurvatureInfo, classify
 from .pipeline import convert
 from .result import ConversionResult, FaceReport
@@ -36,6 +43,7 @@ __all__ = [
     "classify",
     "convert",
     "convert_face",
+    "convert_mesh",
     "convert_shape",
 ]
 

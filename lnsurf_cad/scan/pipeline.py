@@ -35,8 +35,9 @@ from .refine import bisect_longest_edges
 
 #: barycentric levels of the LN samples (per sub-patch) for the deviation
 SAMPLE_LEVEL = 8
-#: the first target: input triangles / FIRST_REDUCTION (at least MIN_TRIANGLES)
-FIRST_REDUCTION = 20
+#: the first target: input triangles / FIRST_REDUCTION (at least MIN_TRIANGLES); local
+#: refinement takes it from there
+FIRST_REDUCTION = 100
 MIN_TRIANGLES = 100
 #: rounds with folded elements (refined around them) before giving up
 FOLD_ROUNDS = 4
@@ -114,7 +115,7 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
     Args:
         mesh: a :class:`lnsurf_cad.Mesh` (a scan: normals optional).
         tol: largest deviation, absolute, measured both ways against the input mesh.
-        start: triangles of the first decimation (default: input / 20, at least 100).
+        start: triangles of the first decimation (default: input / 100, at least 100).
         max_rounds: rounds (build, measure, refine) at most.
         max_triangles: stop refining at this many triangles (default: the input's).
         time_limit: seconds after which no new round is started.
