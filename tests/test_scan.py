@@ -135,9 +135,11 @@ def test_noisy_ellipsoid_within_tolerance():
     X = tri_eval(s.patches.reshape(-1, 15, 3),
                  np.random.default_rng(5).dirichlet(np.ones(3), 30), 4).reshape(-1, 3)
     assert truth(X).max() <= tol
-    # the reported deviation is the measured one: an independent sample to the scan
+    # the reported deviation is sampled: independent samples find at most a little more,
+    # and still within the tolerance (the elements are refined to SAFETY × tol)
     scan = TriangleSet.of(mesh.vertices, mesh.faces)
-    assert scan.distance(X).max() <= res.to_scan * (1 + 1e-9) + 1e-12
+    d = scan.distance(X).max()
+    assert d <= tol and d <= 1.1 * res.to_scan
 
 
 def test_refinement_rounds_reach_a_tight_tolerance():

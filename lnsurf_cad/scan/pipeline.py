@@ -39,6 +39,9 @@ SAMPLE_LEVEL = 8
 #: refinement takes it from there
 FIRST_REDUCTION = 100
 MIN_TRIANGLES = 100
+#: elements are refined until their sampled deviation is within SAFETY × tol: between
+#: the samples the distance to the scan was measured up to 3 % higher (tests/test_scan.py)
+SAFETY = 0.9
 #: rounds with folded elements (refined around them) before giving up
 FOLD_ROUNDS = 4
 
@@ -67,7 +70,8 @@ class ScanConversion:
         input_vertices, input_triangles: of the cleaned scan.
         tol: the tolerance (absolute).
         to_surface: max distance from a scan vertex to the surface (upper bound).
-        to_scan: max distance from a surface sample to the scan's triangles.
+        to_scan: max distance from a surface sample to the scan's triangles (a sampled
+            maximum: elements are refined to SAFETY × tol for what lies between).
         rounds: every round, the last one the result.
         seconds: total time.
         notes: cleaning of the scan.
@@ -220,7 +224,7 @@ def _round(run: _Run, X, F, N):
     dev = deviation(surface, run.scan, run.triangles)
     if run.best is None or dev.worst < run.best[2].worst:
         run.best = (surface, dmesh, dev)
-    marked = np.flatnonzero(dev.per_element > run.tol)
+    marked = np.flatnonzero(dev.per_element > SAFETY * run.tol)
     return (Round(len(F), len(surface.faces), surface.n_elements, dev.to_surface,
                   dev.to_scan, time.perf_counter() - t), marked, surface)
 
@@ -291,7 +295,8 @@ class Deviation:
         to_surface: max distance from a scan vertex to the surface (to a tessellation,
             plus the chordal error of the small triangle nearest to it, measured at
             that triangle's centre).
-        to_scan: max distance from a surface sample to the scan's triangles.
+        to_scan: max distance from a surface sample to the scan's triangles (a sampled
+            maximum: elements are refined to SAFETY × tol for what lies between).
         per_element: (E,) the larger of the two over each element (scan vertices are
             attributed to the element nearest to them).
     """
