@@ -611,7 +611,9 @@ def test_grids_on_irregular_quad_meshes():
 
 
 def test_tangent_system_rate():
-    """At least 20,000 vertices per second for the tangent systems (200 × 200 grid)."""
+    """The tangent systems of a 200 × 200 grid are consistent to round-off; the rate is
+    printed (its target lives in benchmarks/bench_linnor.py: no timed assertions in
+    tests, the machines are noisy)."""
     V, Q, N = paraboloid(200)
     topo = build_topology(Q, np.zeros((0, 3), np.int64), len(V))
     _, _, om, _, _ = tg.shape_values(V, N, topo.edges)
@@ -624,4 +626,3 @@ def test_tangent_system_rate():
     rate = len(V) / best
     print(f"\ntangent systems: {rate:,.0f} vertices/s ({len(V)} vertices in {best:.3f} s)")
     assert res.max() <= 1e-12
-    assert rate >= 20000

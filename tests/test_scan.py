@@ -83,6 +83,18 @@ def test_bisection_is_conforming():
         return (np.linalg.norm(np.cross(b - a, c - a), axis=1).sum() / 2,
                 np.einsum("ij,ij->", a, np.cross(b, c)) / 6)
     assert np.allclose(area_volume(V, F), area_volume(V2, F2), rtol=1e-13)
+    # a vertex copy (two ids at one point, as clean_mesh makes for non-manifold sheets):
+    # the edge through it gets one midpoint for both of its triangles, no crack
+    s = int(np.argmax(np.linalg.norm(V[np.roll(F[0], -1)] - V[F[0]], axis=1)))
+    Vc = np.concatenate([V, V[F[:1, s]]])
+    Fc = F.copy()
+    Fc[0, s] = len(V)  # face 0 uses the copy at an end of its longest edge
+    new, F3 = bisect_longest_edges(Vc, Fc, [0])
+    _, canon = np.unique(np.concatenate([Vc, new]), axis=0, return_inverse=True)
+    C = canon.reshape(-1)[F3]
+    e = np.concatenate([C[:, [0, 1]], C[:, [1, 2]], C[:, [2, 0]]])
+    keys = {tuple(x) for x in e.tolist()}
+    assert all((b, a) in keys for a, b in keys)
 
 
 def test_reference_on_a_quadric_and_under_noise():

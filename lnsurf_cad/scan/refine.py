@@ -26,15 +26,21 @@ def bisect_longest_edges(V: np.ndarray, F: np.ndarray, marked: np.ndarray):
     marked = np.unique(np.asarray(marked, dtype=np.int64))
     if not len(marked):
         return np.zeros((0, 3)), F
-    a, b = F, np.roll(F, -1, axis=1)  # side s: corner s -> s+1
-    length = np.linalg.norm(V[b] - V[a], axis=2)
+    # edges are keyed by the positions of their ends: vertex copies at one point (the
+    # sheets of a split non-manifold vertex) share their midpoints, so nothing cracks
+    _, canon = np.unique(np.asarray(V, float), axis=0, return_inverse=True)
+    canon = canon.reshape(-1)
+    a, b = canon[F], canon[np.roll(F, -1, axis=1)]  # side s: corner s -> s+1
+    length = np.linalg.norm(V[np.roll(F, -1, axis=1)] - V[F], axis=2)
     side = np.argmax(length[marked], axis=1)
     lo = np.minimum(a[marked, side], b[marked, side])
     hi = np.maximum(a[marked, side], b[marked, side])
     n = len(V)
     keys = np.unique(lo * n + hi)
     mid_id = {int(k): n + i for i, k in enumerate(keys)}
-    new_points = 0.5 * (V[keys // n] + V[keys % n])
+    first = np.zeros(int(canon.max()) + 1, dtype=np.int64)
+    first[canon[::-1]] = np.arange(len(canon))[::-1]  # a vertex at each position
+    new_points = 0.5 * (V[first[keys // n]] + V[first[keys % n]])
     sk = np.minimum(a, b) * n + np.maximum(a, b)  # (T, 3) side keys
     hit = np.isin(sk, keys)
     out = [F[~hit.any(axis=1)]]
