@@ -66,16 +66,19 @@ class SmoothReference:
         return cls(points=V[used], normals=N[used], tree=cKDTree(V[used]),
                    neighbours=int(min(neighbours, len(used))))
 
-    def project(self, X, chunk: int = 20000) -> tuple[np.ndarray, np.ndarray]:
-        """Points X (M, 3) moved onto the reference, and the reference normals there."""
+    def project(self, X, chunk: int = 20000, neighbours: int | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Points X (M, 3) moved onto the reference, and the reference normals there
+        (fits over ``neighbours`` scan vertices, default :attr:`neighbours`)."""
         X = np.asarray(X, dtype=float)
+        k = int(min(neighbours or self.neighbours, len(self.points)))
+        chunk = max(1, chunk * self.neighbours // k)
         out, nrm = np.empty_like(X), np.empty_like(X)
         for s in range(0, len(X), chunk):
-            out[s:s + chunk], nrm[s:s + chunk] = self._project(X[s:s + chunk])
+            out[s:s + chunk], nrm[s:s + chunk] = self._project(X[s:s + chunk], k)
         return out, nrm
 
-    def _project(self, X):
-        k = self.neighbours
+    def _project(self, X, k):
         for _ in range(STEPS):
             d, idx = self.tree.query(X, k)
             d, idx = d.reshape(len(X), k), idx.reshape(len(X), k)
