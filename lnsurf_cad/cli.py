@@ -230,14 +230,8 @@ def _interpolate(args) -> int:
                               merge_grids=not args.no_merge, fallback=not args.no_fallback,
                               linnor_split=args.linnor_split)
         times["core"] = time.perf_counter() - t
-        bodies = [surface.to_shell_description("base")]
-        offsets = []
-        if args.offset:
-            prog("offsets", 0.6)
-            t = time.perf_counter()
-            offsets = offset_bodies(surface, args.offset)
-            bodies += [o[2] for o in offsets]
-            times["offsets"] = time.perf_counter() - t
+        bodies, offsets = base_and_offsets(surface, args.offset, times,
+                                           lambda: prog("offsets", 0.6))
         solids = []
         if args.solid:
             from .ln.thicken import steiner_volume, thick_solid_description
@@ -310,6 +304,22 @@ def _interpolate(args) -> int:
         if hasattr(hook, "after_interpolate"):
             hook.after_interpolate(args, context)
     return 0
+
+
+def base_and_offsets(surface, distances, times: dict, announce=None):
+    """The shell descriptions of the base and of its exact offsets at ``distances``, and
+    the offsets (:func:`offset_bodies`); the offsets' time goes to ``times["offsets"]``
+    and ``announce()`` is called before them."""
+    bodies = [surface.to_shell_description("base")]
+    offsets = []
+    if distances:
+        if announce is not None:
+            announce()
+        t = time.perf_counter()
+        offsets = offset_bodies(surface, distances)
+        bodies += [o[2] for o in offsets]
+        times["offsets"] = time.perf_counter() - t
+    return bodies, offsets
 
 
 def offset_bodies(surface, distances) -> list[tuple]:

@@ -167,6 +167,12 @@ def _boundary_normal_angle(surface, samples: int, chunk: int = 20000) -> float:
     return worst
 
 
+def _rst_grid(n_side: int) -> np.ndarray:
+    """Barycentric points (i, j, n - i - j) / n, n = n_side - 1, corners included."""
+    pts = [(i, j, n_side - 1 - i - j) for i in range(n_side) for j in range(n_side - i)]
+    return np.array(pts, float) / (n_side - 1)
+
+
 def _piece_orientation(nets, corner_normals, n_side):
     """Min cosine of every piece (n, m, 10, 3) against the blend of its facet's corner
     normals (n, m, 3): barycentric (triangles) or bilinear (quads) at the piece's points
@@ -174,8 +180,7 @@ def _piece_orientation(nets, corner_normals, n_side):
     n, m = nets.shape[:2]
     if n == 0:
         return np.ones(0)
-    pts = [(i, j, n_side - 1 - i - j) for i in range(n_side) for j in range(n_side - i)]
-    rst = np.array(pts, float) / (n_side - 1)
+    rst = _rst_grid(n_side)
     _, xu, xv = tri_derivatives(nets.reshape(-1, 10, 3), rst)
     nrm = _unit(np.cross(xu, xv)).reshape(n, m, len(rst), 3)
     corners = piece_corners(m)  # (m, 3, d)
@@ -209,8 +214,7 @@ def facet_orientation(surface, n_side: int = 5, chunk: int = 20000):
         n = _unit(np.cross(xu, xv))
         ref = _unit(np.einsum("mc,qcd->qmd", bl, surface.normals[surface.quads[s:s + chunk]]))
         qo[s:s + chunk] = np.einsum("qmd,qmd->qm", n, ref).min(axis=1)
-    pts = [(i, j, n_side - 1 - i - j) for i in range(n_side) for j in range(n_side - i)]
-    rst = np.array(pts, float) / (n_side - 1)
+    rst = _rst_grid(n_side)
     for s in range(0, surface.n_triangles, chunk):
         nets = surface.tri_patches[s:s + chunk]
         _, xu, xv = tri_derivatives(nets, rst)

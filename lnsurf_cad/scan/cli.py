@@ -26,7 +26,7 @@ def is_mesh(path) -> bool:
 def run(args, out_path, times, prog) -> int:
     """Handler of ``convert`` for a mesh input."""
     from .. import read_mesh
-    from ..cli import offset_bodies
+    from ..cli import base_and_offsets
     from ..occ import build_shell
     from ..step_writer import write_step_native
     from .pipeline import convert_mesh
@@ -39,15 +39,8 @@ def run(args, out_path, times, prog) -> int:
                        time_limit=args.time_limit,
                        progress=lambda s, f: prog(s, 0.05 + 0.6 * f))
     times["scan"] = time.perf_counter() - t
-    surface = res.surface
-    bodies = [surface.to_shell_description("base")]
-    offsets = []
-    if args.offset:
-        prog("offsets", 0.7)
-        t = time.perf_counter()
-        offsets = offset_bodies(surface, args.offset)
-        bodies += [o[2] for o in offsets]
-        times["offsets"] = time.perf_counter() - t
+    bodies, offsets = base_and_offsets(res.surface, args.offset, times,
+                                       lambda: prog("offsets", 0.7))
     prog("OCCT shells", 0.8)
     t = time.perf_counter()
     for b in bodies:  # topology checked by OCCT (the STEP is written from the same data)

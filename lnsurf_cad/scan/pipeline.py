@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConstructionError, InputError
+from ..preview.scene import triangle_grid
 from .distance import TriangleSet, closest_on_triangles
 from .reference import SmoothReference
 from .refine import bisect_longest_edges
@@ -278,22 +279,6 @@ def _decimate(scan, target: int):
 # ---------------------------------------------------------------------- deviation
 
 
-def _triangle_grid(n: int):
-    """Barycentric points (i, j, n-i-j)/n and the small triangles between them."""
-    pts = [(i, j, n - i - j) for i in range(n, -1, -1) for j in range(n - i, -1, -1)]
-    index = {p: k for k, p in enumerate(pts)}
-    tris = []
-    for i in range(n):
-        for j in range(n - i):
-            a, b, c = index[(i + 1, j, n - i - j - 1)], index[(i, j + 1, n - i - j - 1)], \
-                index[(i, j, n - i - j)]
-            tris.append((a, b, c))
-            if i + j < n - 1:
-                d = index[(i + 1, j + 1, n - i - j - 2)]
-                tris.append((a, d, b))
-    return np.array(pts, float) / n, np.array(tris, np.int64)
-
-
 @dataclass(frozen=True)
 class Deviation:
     """Deviation of an LN surface from a scan, both ways (absolute).
@@ -324,7 +309,7 @@ def deviation(surface, scan, triangles: TriangleSet | None = None,
     to the scan's triangles."""
     from ..bernstein import tri_eval
 
-    rst, small = _triangle_grid(level)
+    rst, small = triangle_grid(level)
     P = surface.patches.reshape(-1, 15, 3)
     X = tri_eval(P, rst, 4)  # (S, M, 3)
     centre = tri_eval(P, rst[small].mean(axis=1), 4)  # surface at the small triangles' centres

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..mesh.normals import angle_weighted_normals
+
 #: neighbours of a fit
 NEIGHBOURS = 12
 #: projection steps
@@ -29,16 +31,6 @@ STEPS = 3
 #: neighbours whose normal makes a cosine below this with the nearest vertex's belong to
 #: another sheet of the surface and are left out of the fit
 SAME_SHEET = 0.3
-
-
-def area_weighted_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """(V, 3) unit vertex normals, the sums of the adjacent faces' area vectors."""
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V, dtype=float)
-    for k in range(3):
-        np.add.at(N, F[:, k], fn)
-    n = np.linalg.norm(N, axis=1, keepdims=True)
-    return N / np.where(n > 0, n, 1.0)
 
 
 @dataclass(frozen=True)
@@ -58,11 +50,11 @@ class SmoothReference:
 
     @classmethod
     def from_mesh(cls, vertices, faces, normals=None, neighbours: int = NEIGHBOURS):
-        """Reference of a triangle mesh (normals: given per vertex, else area-weighted)."""
+        """Reference of a triangle mesh (normals: given per vertex, else angle-weighted)."""
         V = np.asarray(vertices, dtype=float)
         F = np.asarray(faces, dtype=np.int64)
         used = np.unique(F)
-        N = area_weighted_normals(V, F) if normals is None else np.asarray(normals, float)
+        N = angle_weighted_normals(V, F) if normals is None else np.asarray(normals, float)
         return cls(points=V[used], normals=N[used], tree=cKDTree(V[used]),
                    neighbours=int(min(neighbours, len(used))))
 
