@@ -51,7 +51,8 @@ def run(path: str, tol: float, out: str, offset: bool = True) -> dict:
                 ("red", r"\(([\d.]+)x fewer"), ("d1", r"scan vertices to surface ([\d.e+-]+)"),
                 ("d2", r"surface to scan ([\d.e+-]+)"),
                 ("exact", r"exact rational on ([\d.]+) %"),
-                ("mb", r"([\d.]+) MB STEP"), ("gb", r"peak memory ([\d.]+) GB"))
+                ("mb", r"([\d.]+) MB STEP"), ("gb", r"peak memory ([\d.]+) GB"),
+                ("fac", r"stand up to [\d.e+-]+ \(([\d.e+-]+) x size\)"))
     for key, pat in patterns:
         m = re.search(pat, so)
         g[key] = m.group(1) if m else "–"
@@ -67,7 +68,8 @@ def main() -> None:
     args = ap.parse_args()
     tmp = tempfile.mkdtemp()
     rows = ["| scan | triangles in | elements out | reduction | deviation scan→LN / LN→scan "
-            "(× size) | exact share | STEP MB | time s | peak GB | exit |", "|" + "---|" * 10]
+            "(× size) | scan faceting (× size) | exact share | STEP MB | time s | peak GB | exit |",
+            "|" + "---|" * 11]
     cases = []
     for lv in filter(None, args.levels.split(",")):
         p = os.path.join(tmp, f"ellipsoid{lv}.obj")
@@ -84,8 +86,9 @@ def main() -> None:
         dev = ("–" if g["d1"] == "–"
                else f"{float(g['d1']) / size:.1e} / {float(g['d2']) / size:.1e}")
         note = "" if g["code"] == 0 else f" ({g['err'][0][:80] if g['err'] else ''})"
-        rows.append(f"| {name} | {g['tri']} | {g['el']} | {g['red']} | {dev} | {g['exact']} % "
-                    f"| {g['mb']} | {g['s']:.1f} | {g['gb']} | {g['code']}{note} |")
+        rows.append(f"| {name} | {g['tri']} | {g['el']} | {g['red']} | {dev} | {g['fac']} "
+                    f"| {g['exact']} % | {g['mb']} | {g['s']:.1f} | {g['gb']} "
+                    f"| {g['code']}{note} |")
         print(rows[-1], flush=True)
     print("\n".join(rows))
 

@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 from shapes import icosphere, random_similarity
 
 from lnsurf_cad.mesh import Mesh
@@ -177,7 +178,7 @@ def test_cli_convert_scan(tmp_path):
            "--tol", f"{1e-3 * size!r}", "--offset", "0.05"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    for key in ("5120 triangles", "fewer than the scan's triangles", "within",
+    for key in ("5120 triangles", "fewer than the scan's triangles", "within", "faceting",
                 "exact rational on 100.0 %", "MB STEP, peak memory"):
         assert key in r.stdout, (key, r.stdout)
     bodies = dict(occ.read_step(out))
@@ -191,3 +192,84 @@ def test_cli_convert_scan(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "apply to CAD faces" in r.stderr
     assert not os.path.exists(bad)
+
+
+def _sphere_triangles(level, motion):
+    """Icosphere triangles with their exact normals, moved by a similarity."""
+    V, F, N = icosphere(level)
+    R, t, s = motion
+    return (s * V @ R.T + t)[F], (N @ R.T)[F], s
+
+
+def test_pn_triangle_offset_on_a_sphere():
+    """The PN offset vanishes at the corners, is zero for a flat triangle, and on a sphere
+    it is the sagitta of the circle through the corners to first order (measured to 2 %)."""
+    from lnsurf_cad.scan.facets import pn_normal_offset
+
+    for seed in (1, 2):
+        motion = random_similarity(seed)
+        P, N, s = _sphere_triangles(3, motion)
+        n = len(P)
+        for k in range(3):  # corners
+            b = np.zeros((n, 3))
+            b[:, k] = 1
+            assert np.abs(pn_normal_offset(P, N, b)).max() <= 1e-12 * s
+        c = np.full((n, 3), 1 / 3)
+        off = pn_normal_offset(P, N, c)
+        centroid = P.mean(axis=1)
+        centre = motion[1]
+        sagitta = s - np.linalg.norm(centroid - centre, axis=1)  # true, outwards
+        assert np.all(off > 0)
+        assert np.abs(off / sagitta - 1).max() < 0.02
+        flat = np.repeat(np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])[:, None], 3, axis=1)
+        flat /= np.linalg.norm(flat, axis=2, keepdims=True)
+        assert np.abs(pn_normal_offset(P, flat, c)).max() <= 1e-12 * s
+
+
+def test_curved_scan_distance_and_faceting():
+    """Points of a finer sphere are at the sagitta from the flat triangles and much
+    closer to the curved ones; the faceting is the largest sagitta."""
+    from lnsurf_cad.scan.facets import CurvedScan
+
+    motion = random_similarity(5)
+    R, t, s = motion
+    V, F, N = icosphere(2)
+    scan = CurvedScan(TriangleSet.of(s * V @ R.T + t, F), (N @ R.T)[F])
+    Vf, _, _ = icosphere(5)
+    X = s * Vf @ R.T + t
+    flat, curved = scan.distances(X)
+    fac = scan.faceting()
+    assert 0.5 * fac.max() < flat.max() <= 1.02 * fac.max()
+    assert curved.max() < 0.1 * flat.max()
+    edge = s * np.linalg.norm(V[F[:, 1]] - V[F[:, 0]], axis=1).max()
+    assert fac.max() < edge**2 / (4 * s)  # h² / 8R with h the longest edge, twice over
+
+
+def test_folding_splits_are_undone_and_not_redone():
+    """A refinement step whose splits made elements fold is redone without the splits
+    near the folds, and those are never tried again."""
+    from types import SimpleNamespace
+
+    from lnsurf_cad.scan import pipeline as P
+
+    mesh, size, _ = noisy_ellipsoid(level=3)
+    run = P._start(mesh, 1e-3 * size)
+    V = np.asarray(run.scan.vertices)
+    surface = SimpleNamespace(vertices=V, faces=np.asarray(run.scan.faces),
+                              normals=np.asarray(run.scan.normals))
+    marked = np.arange(0, len(surface.faces), 7)
+    X, F, N, step = P._refine(run, surface, marked)
+    assert len(step.midpoints) > 10 and len(X) == len(V) + len(step.midpoints)
+    # pretend the first new triangle folded
+    folded = SimpleNamespace(vertices=X, faces=F)
+    first_new = np.flatnonzero((F >= len(V)).any(axis=1))[:1]
+    X2, F2, N2, step2 = P._undo_folding_splits(run, folded, first_new, step)
+    assert run.undone > 0 and len(step2.midpoints) == len(step.midpoints) - run.undone
+    near = np.linalg.norm(step.midpoints - X[F[first_new[0]]].mean(axis=0), axis=1)
+    kept = {tuple(p) for p in step2.midpoints.round(12)}
+    assert tuple(step.midpoints[np.argmin(near)].round(12)) not in kept
+    assert kept <= {tuple(p) for p in step.midpoints.round(12)}
+    # every frozen midpoint stays frozen: marking everything again leaves them out
+    X3, F3, N3, step3 = P._refine(run, surface, np.arange(len(surface.faces)))
+    d, _ = cKDTree(run.frozen).query(step3.midpoints)
+    assert d.min() > 1e-9 * size

@@ -82,6 +82,15 @@ def summary(args, res, offsets, out_path, times, o) -> None:
     print(f"  deviation   scan vertices to surface {res.to_surface:.3g}, surface to scan "
           f"{res.to_scan:.3g} ({ok} {args.tol:g}; {max(res.to_surface, res.to_scan) / size:.1e}"
           " x size)", file=o)
+    fac = res.faceting
+    below = (f"; --tol {args.tol:g} is below it: not reachable against the flat triangles "
+             "where they stand that far off") if args.tol < fac else ""
+    print(f"  faceting    the scan's triangles stand up to {fac:.3g} ({fac / size:.1e} x size) "
+          f"off a smooth surface through their vertices and normals (PN triangles){below}",
+          file=o)
+    if res.undone_splits:
+        print(f"  refinement  {res.undone_splits} split(s) undone: they made elements fold",
+              file=o)
     print(f"  offsets     exact rational on {100 * exact:.1f} % of the area (the rest: "
           "fallback elements, approximated)", file=o)
     for d, _off, _desc, err, si in offsets:

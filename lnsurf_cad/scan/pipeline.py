@@ -27,10 +27,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..errors import ConstructionError, InputError
+from ..ln.surface import BAD_STATUS
 from ..preview.scene import triangle_grid
 from .distance import TriangleSet, closest_on_triangles
+from .facets import CurvedScan
 from .reference import SmoothReference
 from .refine import bisect_longest_edges
 
@@ -47,6 +50,8 @@ SAFETY = 0.9
 NORMAL_NEIGHBOURS = 48
 #: rounds with folded elements (refined around them) before giving up
 FOLD_ROUNDS = 4
+#: regular rounds in a row that do not bring the worst deviation down by 1 % end it
+STALE_ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,11 @@ class ScanConversion:
         rounds: every round, the last one the result.
         seconds: total time.
         notes: cleaning of the scan.
+        faceting: the largest distance between a scan triangle and the cubic PN triangle
+            through its vertices and normals (:mod:`.facets`): the scan's own resolution.
+            A smooth surface through the scan's vertices stands about this far off its
+            flat triangles, so a smaller ``tol`` cannot be met there.
+        undone_splits: refinement splits undone because they made elements fold.
     """
 
     surface: object
@@ -90,6 +100,8 @@ class ScanConversion:
     rounds: tuple[Round, ...]
     seconds: float
     notes: tuple[str, ...] = ()
+    faceting: float = 0.0
+    undone_splits: int = 0
 
     @property
     def within_tolerance(self) -> bool:
@@ -112,9 +124,12 @@ class _Run:
     size: float
     rounds: list = field(default_factory=list)
     best: tuple | None = None  # (surface, cleaned mesh, Deviation) of the closest round
+    faceting: np.ndarray | None = None  # (F,) PN sagitta of every scan triangle
+    frozen: np.ndarray | None = None  # raw midpoints whose split made elements fold
+    undone: int = 0  # splits undone
 
 
-def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int = 8,
+def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int = 12,
                  max_triangles: int | None = None, time_limit: float | None = None,
                  progress=None) -> ScanConversion:
     """LN surface within ``tol`` of a scanned mesh, through vertices it chooses itself.
@@ -146,20 +161,18 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
     cap = int(min(max_triangles or n_in, n_in))
     target = int(min(cap, max(start or n_in // FIRST_REDUCTION, MIN_TRIANGLES)))
     V, F = _decimate(run.scan, target)
-    X, N = _on_reference(run, V)
+    X0, N0 = _on_reference(run, V)
+    mesh_k = (X0, F, N0, None)  # points, faces, normals, the step that made them
     for k in range(max_rounds):
-        report(f"round {k + 1}: {len(F)} triangles", min(0.9, 0.1 + 0.8 * k / max_rounds))
-        r, marked, surface = _round(run, X, F, N)
+        report(f"round {k + 1}: {len(mesh_k[1])} triangles",
+               min(0.9, 0.1 + 0.8 * k / max_rounds))
+        r, marked, surface = _round(run, *mesh_k[:3])
         run.rounds.append(r)
-        if not len(marked) or len(surface.faces) >= cap:
-            break
-        folding = sum(1 for q in run.rounds if q.not_regular)
-        if r.not_regular and (run.best is not None or folding >= FOLD_ROUNDS):
-            break  # refining made elements fold (measured on the bunnies: it does not cure
-            # them there), or does not cure the folds of the first rounds: keep the best
         if time_limit is not None and time.perf_counter() - t0 > time_limit:
             break
-        X, F, N = _refine(run, surface, marked)
+        mesh_k = _next_mesh(run, r, marked, surface, mesh_k[3], cap)
+        if mesh_k is None:
+            break
     if run.best is None:
         raise ConstructionError(f"{_src(mesh)}no regular LN surface in {len(run.rounds)} "
                                 f"round(s): {run.rounds[-1].failure}")
@@ -168,7 +181,8 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
     return ScanConversion(surface=surface, mesh=dmesh, input_vertices=len(run.scan.vertices),
                           input_triangles=n_in, tol=float(tol), to_surface=dev.to_surface,
                           to_scan=dev.to_scan, rounds=tuple(run.rounds),
-                          seconds=time.perf_counter() - t0, notes=tuple(run.scan.notes))
+                          seconds=time.perf_counter() - t0, notes=tuple(run.scan.notes),
+                          faceting=float(run.faceting.max()), undone_splits=run.undone)
 
 
 def _src(mesh) -> str:
@@ -189,8 +203,11 @@ def _start(mesh, tol: float) -> _Run:
     normals = _vertex_normals(scan)
     ref = SmoothReference.from_mesh(V, F, normals)
     size = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
-    return _Run(scan=scan, reference=ref, triangles=TriangleSet.of(V, F), tol=float(tol),
-                size=size)
+    triangles = TriangleSet.of(V, F)
+    corner = (np.asarray(scan.corner_normals, float) if scan.corner_normals is not None
+              else normals[F])
+    return _Run(scan=scan, reference=ref, triangles=triangles, tol=float(tol), size=size,
+                faceting=CurvedScan(triangles, corner).faceting())
 
 
 def _vertex_normals(scan) -> np.ndarray:
@@ -211,7 +228,6 @@ def _round(run: _Run, X, F, N):
     surface): the folded elements, else those beyond the tolerance; the surface's own
     vertices and faces (it may have inserted vertices) are the next round's mesh."""
     from .. import clean_mesh, interpolate
-    from ..ln.surface import BAD_STATUS
     from ..mesh import Mesh
 
     t = time.perf_counter()
@@ -232,13 +248,89 @@ def _round(run: _Run, X, F, N):
                   dev.to_scan, time.perf_counter() - t), marked, surface)
 
 
+def _next_mesh(run: _Run, r: Round, marked, surface, step, cap: int):
+    """The next round's mesh (points, faces, normals, step), or None to stop.
+
+    Regular round: bisect the elements beyond the tolerance.  Folded round after a regular
+    one: undo the splits of the last step near the folds and redo the others (refining
+    around a fold does not cure it: measured on the bunnies).  Folded before any regular
+    round: refine around the folds, FOLD_ROUNDS times at most.  Stop when nothing is
+    marked, at ``cap`` triangles, or after STALE_ROUNDS regular rounds without a closer
+    surface."""
+    if r.not_regular:
+        if step is not None:
+            bad = np.flatnonzero(np.isin(surface.status, BAD_STATUS))
+            return _undo_folding_splits(run, surface, bad, step)
+        if sum(1 for q in run.rounds if q.not_regular) >= FOLD_ROUNDS:
+            return None
+        nxt = _refine(run, surface, marked)
+        return None if nxt is None else nxt[:3] + (None,)  # nothing regular to go back to
+    regular = [q for q in run.rounds if not q.not_regular]
+    worst = [max(q.to_surface, q.to_scan) for q in regular]
+    recent, before = worst[-STALE_ROUNDS:], worst[:-STALE_ROUNDS]
+    if before and min(recent) >= 0.99 * min(before):
+        return None
+    if not len(marked) or len(surface.faces) >= cap:
+        return None
+    return _refine(run, surface, marked)
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One refinement step: the regular surface it started from, the triangles marked on
+    it and the raw midpoints it inserted (their ids follow the surface's vertices)."""
+
+    surface: object
+    marked: np.ndarray
+    midpoints: np.ndarray
+
+
 def _refine(run: _Run, surface, marked):
     """Bisect the longest edge of the marked elements' triangles; the new points go onto
-    the reference, with its normals."""
+    the reference, with its normals.  Triangles whose split was undone before (it made
+    elements fold) are not split again.  Returns (points, faces, normals, step), or None
+    when nothing is left to split."""
     V = np.asarray(surface.vertices, float)
+    marked = _not_frozen(run, V, surface.faces, marked)
+    if not len(marked):
+        return None
     new, F = bisect_longest_edges(V, surface.faces, marked)
     Xn, Nn = _on_reference(run, new)
-    return np.concatenate([V, Xn]), F, np.concatenate([surface.normals, Nn])
+    return (np.concatenate([V, Xn]), F, np.concatenate([surface.normals, Nn]),
+            _Step(surface, marked, new))
+
+
+def _longest_midpoints(V, faces, tris) -> np.ndarray:
+    P = V[faces[tris]]
+    L = np.linalg.norm(np.roll(P, -1, axis=1) - P, axis=2)
+    s = np.argmax(L, axis=1)
+    i = np.arange(len(tris))
+    return 0.5 * (P[i, s] + np.roll(P, -1, axis=1)[i, s])
+
+
+def _not_frozen(run: _Run, V, faces, marked) -> np.ndarray:
+    """The marked triangles whose longest edge has not been frozen."""
+    marked = np.unique(np.asarray(marked, np.int64))
+    if run.frozen is None or not len(marked):
+        return marked
+    d, _ = cKDTree(run.frozen).query(_longest_midpoints(V, faces, marked))
+    return marked[d > 1e-9 * run.size]
+
+
+def _undo_folding_splits(run: _Run, folded_surface, bad, step: _Step):
+    """Freeze the midpoints of the last step near the folded elements ``bad`` (within
+    twice their longest edge of their centres) and redo the step without them."""
+    V = np.asarray(folded_surface.vertices, float)
+    P = V[folded_surface.faces[bad]]
+    reach = 2.0 * np.linalg.norm(np.roll(P, -1, axis=1) - P, axis=2).max(axis=1)
+    d, i = cKDTree(P.mean(axis=1)).query(step.midpoints)
+    own = np.flatnonzero(d <= reach[i])
+    if not len(own):  # the folds are not near the new points: freeze the whole step
+        own = np.arange(len(step.midpoints))
+    frozen = step.midpoints[own]
+    run.frozen = frozen if run.frozen is None else np.concatenate([run.frozen, frozen])
+    run.undone += len(own)
+    return _refine(run, step.surface, step.marked)
 
 
 def _on_reference(run: _Run, points):
