@@ -250,13 +250,13 @@ def test_folding_splits_are_undone_and_not_redone():
     near the folds, and those are never tried again."""
     from types import SimpleNamespace
 
+    from lnsurf_cad import interpolate
     from lnsurf_cad.scan import pipeline as P
 
     mesh, size, _ = noisy_ellipsoid(level=3)
     run = P._start(mesh, 1e-3 * size)
-    V = np.asarray(run.scan.vertices)
-    surface = SimpleNamespace(vertices=V, faces=np.asarray(run.scan.faces),
-                              normals=np.asarray(run.scan.normals))
+    surface = interpolate(run.scan, allow_folds=True)
+    V = np.asarray(surface.vertices)
     marked = np.arange(0, len(surface.faces), 7)
     X, F, N, step = P._refine(run, surface, marked)
     assert len(step.midpoints) > 10 and len(X) == len(V) + len(step.midpoints)

@@ -24,7 +24,7 @@ Each stage is a function over the small :class:`_Run` state.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -34,6 +34,13 @@ from ..ln.surface import BAD_STATUS
 from ..preview.scene import triangle_grid
 from .distance import TriangleSet, closest_on_triangles
 from .facets import CurvedScan
+from .features import (
+    ScanCreases,
+    crease_midpoints,
+    decimate_cut,
+    flatten_planes,
+    side_corner_normals,
+)
 from .reference import SmoothReference
 from .refine import bisect_longest_edges
 
@@ -125,6 +132,8 @@ class _Run:
     rounds: list = field(default_factory=list)
     best: tuple | None = None  # (surface, cleaned mesh, Deviation) of the closest round
     faceting: np.ndarray | None = None  # (F,) PN sagitta of every scan triangle
+    creases: ScanCreases | None = None
+    crease_moved: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     frozen: np.ndarray | None = None  # raw midpoints whose split made elements fold
     undone: int = 0  # splits undone
 
@@ -160,8 +169,9 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
     n_in = len(run.scan.faces)
     cap = int(min(max_triangles or n_in, n_in))
     target = int(min(cap, max(start or n_in // FIRST_REDUCTION, MIN_TRIANGLES)))
-    V, F = _decimate(run.scan, target)
-    X0, N0 = _on_reference(run, V)
+    V, F = (decimate_cut(run.scan, run.creases, target) if run.creases.any
+            else _decimate(run.scan, target))[:2]
+    X0, N0 = _place(run, V)
     mesh_k = (X0, F, N0, None)  # points, faces, normals, the step that made them
     for k in range(max_rounds):
         report(f"round {k + 1}: {len(mesh_k[1])} triangles",
@@ -207,7 +217,7 @@ def _start(mesh, tol: float) -> _Run:
     corner = (np.asarray(scan.corner_normals, float) if scan.corner_normals is not None
               else normals[F])
     return _Run(scan=scan, reference=ref, triangles=triangles, tol=float(tol), size=size,
-                faceting=CurvedScan(triangles, corner).faceting())
+                faceting=CurvedScan(triangles, corner).faceting(), creases=ScanCreases.of(scan))
 
 
 def _vertex_normals(scan) -> np.ndarray:
@@ -231,7 +241,17 @@ def _round(run: _Run, X, F, N):
     from ..mesh import Mesh
 
     t = time.perf_counter()
-    dmesh = clean_mesh(Mesh.from_arrays(X, F, N, source=getattr(run.scan, "source", "")))
+    # each side of the scan's creases its own normals; planes made planar (features.py)
+    crease = _is_crease(run, X)
+    CN = side_corner_normals(run.reference, X, F, N, crease, NORMAL_NEIGHBOURS)
+    X0 = np.asarray(X, float)
+    X, CN, _regions, _flat = flatten_planes(X0, F, CN, run.tol)
+    moved = crease & np.any(X != X0, axis=1)  # crease vertices moved onto a plane
+    if moved.any():
+        run.crease_moved = np.concatenate([run.crease_moved, X[moved]])
+    mesh = replace(Mesh.from_arrays(X, F, N, source=getattr(run.scan, "source", "")),
+                   corner_normals=CN)
+    dmesh = clean_mesh(mesh)
     surface = interpolate(dmesh, allow_folds=True)
     bad = np.flatnonzero(np.isin(surface.status, BAD_STATUS))
     if len(bad):  # the folded elements and their neighbours
@@ -294,8 +314,9 @@ def _refine(run: _Run, surface, marked):
     marked = _not_frozen(run, V, surface.faces, marked)
     if not len(marked):
         return None
-    new, F = bisect_longest_edges(V, surface.faces, marked)
-    Xn, Nn = _on_reference(run, new)
+    new, F = bisect_longest_edges(V, surface.faces, marked, lambda e: _split_points(
+        run, surface, V, e))
+    Xn, Nn = _place(run, new)
     return (np.concatenate([V, Xn]), F, np.concatenate([surface.normals, Nn]),
             _Step(surface, marked, new))
 
@@ -331,6 +352,39 @@ def _undo_folding_splits(run: _Run, folded_surface, bad, step: _Step):
     run.frozen = frozen if run.frozen is None else np.concatenate([run.frozen, frozen])
     run.undone += len(own)
     return _refine(run, step.surface, step.marked)
+
+
+def _split_points(run: _Run, surface, V, ends):
+    """Where the edges ``ends`` are split: midpoints, on creases a crease vertex of the
+    scan (:func:`.features.crease_midpoints`)."""
+    n = len(V)
+    crease = surface.edges[surface.crease_edges]
+    keys = np.sort(ends, axis=1) @ np.array([n, 1])
+    on = np.isin(keys, crease[:, 0] * n + crease[:, 1])
+    return crease_midpoints(run.creases, V, ends, on)[0]
+
+
+def _is_crease(run: _Run, X) -> np.ndarray:
+    """(n,) bool: the points are crease vertices of the scan (exactly: the decimation
+    keeps them and the refinement splits crease edges at them)."""
+    if not run.creases.any:
+        return np.zeros(len(X), bool)
+    X = np.asarray(X, float)
+    d, _ = run.creases.tree.query(X)
+    out = d <= 1e-12 * run.size
+    if len(run.crease_moved):  # ... or such vertices moved onto a plane
+        d, _ = cKDTree(run.crease_moved).query(X)
+        out |= d <= 1e-12 * run.size
+    return out
+
+
+def _place(run: _Run, points):
+    """Points onto the reference (:func:`_on_reference`), except the scan's crease
+    vertices, which stay where they are (the reference rounds the crease)."""
+    X, N = _on_reference(run, points)
+    keep = _is_crease(run, points)
+    X[keep] = np.asarray(points, float)[keep]
+    return X, N
 
 
 def _on_reference(run: _Run, points):

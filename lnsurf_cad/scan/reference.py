@@ -31,6 +31,9 @@ STEPS = 3
 #: neighbours whose normal makes a cosine below this with the nearest vertex's belong to
 #: another sheet of the surface and are left out of the fit
 SAME_SHEET = 0.3
+#: a fit on one side of a crease uses the scan vertices within this angle (degrees) of the
+#: side's normal (the scan's crease vertices carry the mean of their sides' normals)
+SIDE_ANGLE = 25.0
 
 
 @dataclass(frozen=True)
@@ -58,19 +61,22 @@ class SmoothReference:
         return cls(points=V[used], normals=N[used], tree=cKDTree(V[used]),
                    neighbours=int(min(neighbours, len(used))))
 
-    def project(self, X, chunk: int = 20000, neighbours: int | None = None
+    def project(self, X, chunk: int = 20000, neighbours: int | None = None, hint=None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Points X (M, 3) moved onto the reference, and the reference normals there
-        (fits over ``neighbours`` scan vertices, default :attr:`neighbours`)."""
+        (fits over ``neighbours`` scan vertices, default :attr:`neighbours`).  With
+        ``hint`` (M, 3) unit normals, a fit uses only the scan vertices whose normals are
+        within SIDE_ANGLE of its hint: one side of a crease."""
         X = np.asarray(X, dtype=float)
         k = int(min(neighbours or self.neighbours, len(self.points)))
         chunk = max(1, chunk * self.neighbours // k)
         out, nrm = np.empty_like(X), np.empty_like(X)
         for s in range(0, len(X), chunk):
-            out[s:s + chunk], nrm[s:s + chunk] = self._project(X[s:s + chunk], k)
+            h = None if hint is None else np.asarray(hint, float)[s:s + chunk]
+            out[s:s + chunk], nrm[s:s + chunk] = self._project(X[s:s + chunk], k, h)
         return out, nrm
 
-    def _project(self, X, k):
+    def _project(self, X, k, hint=None):
         for _ in range(STEPS):
             d, idx = self.tree.query(X, k)
             d, idx = d.reshape(len(X), k), idx.reshape(len(X), k)
@@ -79,7 +85,12 @@ class SmoothReference:
             # only the sheet of the nearest vertex: at thin parts (ears, fins) the nearest
             # points include the other side, whose normals point the other way
             Ni = self.normals[idx]
-            w = w * (np.einsum("pkd,pd->pk", Ni, Ni[:, 0]) > SAME_SHEET)
+            if hint is None:
+                w = w * (np.einsum("pkd,pd->pk", Ni, Ni[:, 0]) > SAME_SHEET)
+            else:  # one side of a crease (no scan vertex on it: the plain fit)
+                side = np.einsum("pkd,pd->pk", Ni, hint) > np.cos(np.radians(SIDE_ANGLE))
+                w = np.where(side.any(axis=1, keepdims=True), w * side,
+                             w * (np.einsum("pkd,pd->pk", Ni, Ni[:, 0]) > SAME_SHEET))
             n = np.einsum("pk,pkd->pd", w, Ni)
             n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
             helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
@@ -91,6 +102,8 @@ class SmoothReference:
             y = np.einsum("pkd,pd->pk", D, e2)
             z = np.einsum("pkd,pd->pk", D, n)
             A = np.stack([x * x, x * y, y * y, x, y, np.ones_like(x)], axis=-1)
+            if hint is not None:  # one side only: a plane (a quadric extrapolates badly)
+                A = A * np.array([0.0, 0, 0, 1, 1, 1])
             Aw = A * w[..., None]
             G = np.einsum("pki,pkj->pij", Aw, A) + 1e-9 * np.eye(6)
             c = np.linalg.solve(G, np.einsum("pki,pk->pi", Aw, z)[..., None])[..., 0]

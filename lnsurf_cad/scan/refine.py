@@ -12,11 +12,13 @@ from __future__ import annotations
 import numpy as np
 
 
-def bisect_longest_edges(V: np.ndarray, F: np.ndarray, marked: np.ndarray):
+def bisect_longest_edges(V: np.ndarray, F: np.ndarray, marked: np.ndarray, place=None):
     """Split the longest edge of every marked triangle.
 
     Args:
         V: (n, 3) points; F: (T, 3) triangles; marked: triangle ids.
+        place: optional callable(ends (m, 2) vertex ids) -> (m, 3) the points that split
+            those edges (default: their midpoints).
 
     Returns:
         (new points (m, 3): the edge midpoints, appended after V by the new faces;
@@ -40,7 +42,8 @@ def bisect_longest_edges(V: np.ndarray, F: np.ndarray, marked: np.ndarray):
     mid_id = {int(k): n + i for i, k in enumerate(keys)}
     first = np.zeros(int(canon.max()) + 1, dtype=np.int64)
     first[canon[::-1]] = np.arange(len(canon))[::-1]  # a vertex at each position
-    new_points = 0.5 * (V[first[keys // n]] + V[first[keys % n]])
+    ends = np.stack([first[keys // n], first[keys % n]], axis=1)
+    new_points = 0.5 * (V[ends[:, 0]] + V[ends[:, 1]]) if place is None else place(ends)
     sk = np.minimum(a, b) * n + np.maximum(a, b)  # (T, 3) side keys
     hit = np.isin(sk, keys)
     out = [F[~hit.any(axis=1)]]

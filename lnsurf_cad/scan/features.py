@@ -1,0 +1,253 @@
+"""Creases of a scan kept through a conversion: C⁰ curves, each side G¹ to its own normals.
+
+The reference (:mod:`.reference`) is smooth, and quadric-error decimation chamfers a
+noisy sharp edge: a noisy scan of a capped cylinder (126k triangles) gave no regular
+surface at all, its rims smoothed over by folded fallback elements, and the coarse
+mesh's own dihedral angles do not find the rims again (chamfer and sliver triangles).
+So the creases the cleaning found on the scan (dihedral angles above the crease angle,
+or split normals: :func:`lnsurf_cad.clean_mesh`) are carried through:
+
+1. **Decimation cut along the creases.**  Every wedge of the scan (the corners of one
+   vertex on one smooth side) becomes a vertex of its own, so the scan falls apart along
+   its crease edges into smooth pieces; the pieces are decimated with their borders kept
+   (``fast_simplification``, ``preserve_border``), and the copies of a crease vertex,
+   left at the same position, are merged again.  The crease vertices are therefore scan
+   vertices on the crease, and every coarse edge along a crease is a chord of it.  (The
+   borders of the scan's holes are kept as well.)
+2. **One normal per side.**  At a crease vertex every face corner gets the normal of its
+   own side: a plane fitted to the scan vertices near it whose normals are within
+   SIDE_ANGLE of the reference normal at the face's centre (``SmoothReference.project``
+   with ``hint``; a plane, because a quadric fitted to one side only extrapolates badly:
+   measured on the cylinder, median error 24° with quadrics, 0.5° with planes).
+3. **Refinement along creases.**  A crease edge (a C⁰ edge of the surface) is split at
+   the scan's crease vertex nearest to its midpoint, which becomes a crease vertex too.
+
+:func:`lnsurf_cad.clean_mesh` then finds the creases from the corner normals (different
+normals on the two sides) and the LN build gives each side its own curve along m_A × m_B.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..mesh.clean import corner_wedges
+
+
+@dataclass(frozen=True)
+class ScanCreases:
+    """The crease structure of a cleaned scan.
+
+    Attributes:
+        wedge: (F, 3) wedge of every corner of the scan; n_wedges: their number.
+        points: (C, 3) the scan's crease vertices (several wedges); tree: their k-d tree
+            (None without creases).
+    """
+
+    wedge: np.ndarray
+    n_wedges: int
+    points: np.ndarray
+    tree: cKDTree | None
+
+    @classmethod
+    def of(cls, scan) -> ScanCreases:
+        F = np.asarray(scan.faces, np.int64)
+        cn = _long_creases_only(scan, F)
+        wedge, n = corner_wedges(F, cn)
+        w_vertex = np.zeros(n, np.int64)
+        w_vertex[wedge.ravel()] = F.ravel()
+        several = np.bincount(w_vertex, minlength=len(scan.vertices)) > 1
+        P = np.asarray(scan.vertices, float)[several]
+        return cls(wedge, n, P, cKDTree(P) if len(P) else None)
+
+    @property
+    def any(self) -> bool:
+        return self.tree is not None
+
+
+#: crease chains of the scan shorter than this (edges) are not carried: on the bunnies
+#: the dihedral angles above the crease angle are scattered short runs at the ears and
+#: the base (bunny_ipc: 21 edges), and enforcing them as C⁰ curves made a quarter of
+#: the elements fold
+MIN_CHAIN = 12
+
+
+def _long_creases_only(scan, F) -> np.ndarray:
+    """The scan's corner normals with its short crease chains smoothed away (every corner
+    of their vertices the mean normal)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from ..mesh.clean import crease_edge_mask
+    from ..mesh.topology import mesh_edges
+
+    cn = np.asarray(scan.face_corner_normals(), float).copy()
+    wedge, _n = corner_wedges(F, cn)
+    crease = crease_edge_mask(F, wedge)
+    if not crease.any():
+        return cn
+    ends = mesh_edges(F)[0][crease]
+    nv = len(scan.vertices)
+    g = coo_matrix((np.ones(len(ends)), (ends[:, 0], ends[:, 1])), shape=(nv, nv))
+    _, label = connected_components(g, directed=False)
+    size = np.bincount(label[ends[:, 0]], minlength=label.max() + 1)
+    short = np.zeros(nv, bool)
+    short[ends[size[label[ends[:, 0]]] < MIN_CHAIN].ravel()] = True
+    long_v = np.zeros(nv, bool)
+    long_v[ends[size[label[ends[:, 0]]] >= MIN_CHAIN].ravel()] = True
+    smooth = short & ~long_v
+    if smooth.any():
+        mean = np.zeros((nv, 3))
+        np.add.at(mean, F.ravel(), cn.reshape(-1, 3))
+        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+        at = smooth[F]
+        cn[at] = mean[F[at]]
+    return cn
+
+
+def decimate_cut(scan, creases: ScanCreases, target: int):
+    """Quadric-error decimation of the scan cut along its creases (step 1).
+
+    Returns:
+        (points (V, 3), faces (T, 3), crease (V,) bool: crease vertices).
+    """
+    import fast_simplification
+
+    F = np.asarray(scan.faces, np.int64)
+    w_vertex = np.zeros(creases.n_wedges, np.int64)
+    w_vertex[creases.wedge.ravel()] = F.ravel()
+    Vc = np.ascontiguousarray(np.asarray(scan.vertices, float)[w_vertex])
+    Fc = np.ascontiguousarray(creases.wedge, dtype=np.int32)
+    if target < len(Fc):
+        Vc, Fc = fast_simplification.simplify(Vc, Fc, target_count=int(target),
+                                              preserve_border=True)
+    used = np.unique(Fc)  # (the decimation may leave unused points)
+    V, inv = np.unique(np.asarray(Vc, float)[used], axis=0, return_inverse=True)
+    remap = np.full(len(Vc), -1, np.int64)
+    remap[used] = inv.ravel()
+    copies = np.bincount(inv.ravel(), minlength=len(V))
+    return V, remap[np.asarray(Fc, np.int64)], copies > 1
+
+
+def side_corner_normals(reference, X, F, N, crease, neighbours: int) -> np.ndarray:
+    """(T, 3, 3) corner normals: N at smooth vertices, at crease vertices the normal of
+    the corner's own side (step 2)."""
+    X = np.asarray(X, float)
+    F = np.asarray(F, np.int64)
+    CN = np.asarray(N, float)[F].copy()
+    at = np.asarray(crease, bool)[F]
+    if not at.any():
+        return CN
+    faces = np.flatnonzero(at.any(axis=1))
+    _, centre_normal = reference.project(X[F[faces]].mean(axis=1), neighbours=neighbours)
+    hint = np.zeros((len(F), 3))
+    hint[faces] = centre_normal
+    f, k = np.nonzero(at)
+    _, side = reference.project(X[F[f, k]], neighbours=neighbours, hint=hint[f])
+    CN[f, k] = side
+    return CN
+
+
+def crease_midpoints(creases: ScanCreases, V, ends, is_crease_edge) -> tuple:
+    """Points for splitting edges (step 3): the chord midpoints, except on crease edges,
+    which are split at the scan's crease vertex nearest to the midpoint (when it lies
+    well inside the edge).
+
+    Args:
+        V: (n, 3) points; ends: (m, 2) the edges to split; is_crease_edge: (m,) bool.
+
+    Returns:
+        (points (m, 3), on_crease (m,) bool: the point is a crease vertex).
+    """
+    A, B = V[ends[:, 0]], V[ends[:, 1]]
+    mid = 0.5 * (A + B)
+    on = np.asarray(is_crease_edge, bool).copy()
+    if not on.any() or not creases.any:
+        return mid, np.zeros(len(mid), bool)
+    sel = np.flatnonzero(on)
+    _, j = creases.tree.query(mid[sel])
+    P = creases.points[j]
+    L = np.linalg.norm(B[sel] - A[sel], axis=1)
+    inside = ((np.linalg.norm(P - A[sel], axis=1) > 0.25 * L)
+              & (np.linalg.norm(P - B[sel], axis=1) > 0.25 * L)
+              & (np.linalg.norm(P - mid[sel], axis=1) < 0.5 * L))
+    mid[sel[inside]] = P[inside]
+    on[sel[~inside]] = False
+    return mid, on
+
+
+#: faces whose corner normals and own normal lie within this angle (degrees) of their
+#: region's plane are flattened onto it
+FLAT_ANGLE = 1.0
+#: ... if the region's vertices lie within this fraction of the tolerance of the plane
+FLAT_TOL = 0.5
+
+
+def flatten_planes(X, F, CN, tol: float):
+    """Planar parts of the coarse mesh made exactly planar (step 4).
+
+    A scanned plane (the cap of a cylinder, the face of a block) comes out of the
+    reference with normals that differ by noise, and its LN or fallback elements fold
+    (23 of the 30 folded elements of the cylinder's first round were on its caps).
+    Connected faces whose corner normals lie within FLAT_ANGLE of a plane fitted to
+    their vertices (and that face its side), all of them within FLAT_TOL × tol of it, are moved onto
+    that plane with its normal, so that the build writes them as trimmed plane faces
+    (exact).  A vertex on the region's border takes the plane's normal in its other faces
+    too where theirs is within FLAT_ANGLE of it (a tangent blend), and keeps them at a
+    crease.
+
+    Returns:
+        (points, corner normals, number of planar regions, faces in them).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    X = np.asarray(X, float).copy()
+    F = np.asarray(F, np.int64)
+    CN = np.asarray(CN, float).copy()
+    fn = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    cos_flat = np.cos(np.radians(FLAT_ANGLE))
+    # (the corner normals decide: a sliver's own normal is noise)
+    mean = CN.sum(axis=1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+    flat = (np.einsum("fkd,fd->fk", CN, mean) >= cos_flat).all(axis=1) & (
+        np.einsum("fd,fd->f", fn, mean) > 0)
+    # flat faces joined across edges where their normals agree
+    pairs = []
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        pairs.append(np.stack([np.minimum(F[:, a], F[:, b]), np.maximum(F[:, a], F[:, b]),
+                               np.arange(len(F))], axis=1))
+    P = np.concatenate(pairs)
+    P = P[flat[P[:, 2]]]
+    order = np.lexsort((P[:, 1], P[:, 0]))
+    P = P[order]
+    same = (P[1:, 0] == P[:-1, 0]) & (P[1:, 1] == P[:-1, 1])
+    f1, f2 = P[:-1, 2][same], P[1:, 2][same]
+    ok = np.einsum("ij,ij->i", mean[f1], mean[f2]) >= cos_flat
+    g = coo_matrix((np.ones(ok.sum()), (f1[ok], f2[ok])), shape=(len(F),) * 2)
+    _, label = connected_components(g, directed=False)
+    label = np.where(flat, label, -1)
+    regions = faces_in = 0
+    for r in np.unique(label[label >= 0]):
+        faces = np.flatnonzero(label == r)
+        if len(faces) < 2:
+            continue
+        verts = np.unique(F[faces])
+        c = X[verts].mean(axis=0)
+        n = np.linalg.svd(X[verts] - c)[2][2]
+        n = n if n @ mean[faces].sum(axis=0) > 0 else -n
+        h = (X[verts] - c) @ n
+        if (np.abs(h).max() > FLAT_TOL * tol
+                or (np.einsum("fkd,d->fk", CN[faces], n) < cos_flat).any()):
+            continue
+        X[verts] -= h[:, None] * n
+        CN[faces] = n
+        at = np.isin(F, verts)
+        blend = at & (np.einsum("fkd,d->fk", CN, n) >= cos_flat)
+        CN[blend] = n
+        regions += 1
+        faces_in += len(faces)
+    return X, CN, regions, faces_in
