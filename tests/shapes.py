@@ -120,3 +120,52 @@ def without_normals(src: str, out) -> str:
         "".join(f"v {float(x)!r} {float(y)!r} {float(z)!r}\n" for x, y, z in m.vertices)
         + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in m.faces))
     return str(out)
+
+
+CYL_R, CYL_H = 1.0, 1.5
+
+
+def capped_cylinder_scan(h=0.04, noise=1e-4, motion=None):
+    """A closed cylinder (radius CYL_R, height CYL_H) sampled at spacing h as a scanner
+    would (a ring grid on the side, concentric rings on the caps, Delaunay), vertices
+    moved by Gaussian noise of ``noise`` × size, no normals: sharp rims and planar caps.
+    Returns (V, F, size, distance to the true surface in the moved frame)."""
+    from scipy.spatial import Delaunay
+
+    n, nz = int(round(2 * np.pi * CYL_R / h)), int(round(CYL_H / h))
+    th = 2 * np.pi * np.arange(n) / n
+    z = np.linspace(-CYL_H / 2, CYL_H / 2, nz + 1)
+    side = np.stack(np.broadcast_arrays(CYL_R * np.cos(th), CYL_R * np.sin(th),
+                                        z[:, None]), axis=-1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(nz), np.arange(n), indexing="ij")
+    a, b = i * n + j, i * n + (j + 1) % n
+    faces = [np.stack([a, b, b + n], -1).reshape(-1, 3), np.stack([a, b + n, a + n],
+                                                                   -1).reshape(-1, 3)]
+    points = [side]
+    rings = int(round(CYL_R / h))
+    for zc, rim, up in ((-CYL_H / 2, 0, False), (CYL_H / 2, nz * n, True)):
+        inner = [np.zeros((1, 2))]
+        for k in range(1, rings):
+            r = CYL_R * k / rings
+            m = max(6, int(round(2 * np.pi * r / h)))
+            t = 2 * np.pi * (np.arange(m) + 0.5 * k) / m
+            inner.append(np.stack([r * np.cos(t), r * np.sin(t)], axis=1))
+        inner = np.concatenate(inner)
+        tri = Delaunay(np.concatenate([inner, side[:n, :2]])).simplices
+        first = sum(len(p) for p in points)
+        ids = np.concatenate([first + np.arange(len(inner)), rim + np.arange(n)])
+        T = ids[tri]
+        faces.append(T if up else T[:, ::-1])  # counter-clockwise seen from outside
+        points.append(np.concatenate([inner, np.full((len(inner), 1), zc)], axis=1))
+    V = np.concatenate(points)
+    size = float(np.linalg.norm(V.max(0) - V.min(0)))
+    V = V + np.random.default_rng(1).normal(scale=noise * size, size=V.shape)
+    R, t, s = motion if motion is not None else (np.eye(3), np.zeros(3), 1.0)
+
+    def truth(X):
+        u = ((X - t) @ R) / s
+        dr, dz = np.hypot(u[:, 0], u[:, 1]) - CYL_R, np.abs(u[:, 2]) - CYL_H / 2
+        out = np.hypot(np.maximum(dr, 0), np.maximum(dz, 0))
+        return s * np.abs(np.minimum(np.maximum(dr, dz), 0) + out)
+
+    return s * V @ R.T + t, np.concatenate(faces), s * size, truth

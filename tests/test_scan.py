@@ -16,7 +16,7 @@ import sys
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
-from shapes import icosphere, random_similarity
+from shapes import CYL_H, CYL_R, capped_cylinder_scan, icosphere, random_similarity
 
 from lnsurf_cad.mesh import Mesh
 from lnsurf_cad.scan import SmoothReference, convert_mesh
@@ -179,6 +179,7 @@ def test_cli_convert_scan(tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     for key in ("5120 triangles", "fewer than the scan's triangles", "within", "faceting",
+                "0 crease edge(s) kept",
                 "exact rational on 100.0 %", "MB STEP, peak memory"):
         assert key in r.stdout, (key, r.stdout)
     bodies = dict(occ.read_step(out))
@@ -273,3 +274,39 @@ def test_folding_splits_are_undone_and_not_redone():
     X3, F3, N3, step3 = P._refine(run, surface, np.arange(len(surface.faces)))
     d, _ = cKDTree(run.frozen).query(step3.midpoints)
     assert d.min() > 1e-9 * size
+
+
+def test_scan_with_creases_and_planes():
+    """A noisy scan of a capped cylinder: the rims stay C⁰ creases on the true rims, the
+    caps become two exact plane faces on the true caps, the surface is regular and within
+    the tolerance of the scan and of the true surface, under random similarities."""
+    from lnsurf_cad.bernstein import tri_eval
+    from lnsurf_cad.ln.surface import BAD_STATUS
+    from lnsurf_cad.preview.scene import triangle_grid
+
+    for seed in (3, 4):
+        R, t, s = motion = random_similarity(seed)
+        V, F, size, truth = capped_cylinder_scan(motion=motion)
+        mesh = Mesh.from_arrays(V, F)
+        tol = 1e-3 * size
+        res = convert_mesh(mesh, tol)
+        surf = res.surface
+        assert res.within_tolerance, (res.to_surface / size, res.to_scan / size)
+        assert not np.isin(surf.status, BAD_STATUS).any()
+        assert res.reduction >= 10
+        # the rims: C0 crease edges whose ends lie on the true rims
+        ce = surf.edges[surf.crease_edges]
+        assert len(ce) >= 2 * 2 * np.pi * CYL_R / 0.3
+        u = ((surf.vertices[np.unique(ce)] - t) @ R) / s
+        assert np.abs(np.hypot(u[:, 0], u[:, 1]) - CYL_R).max() * s <= tol
+        assert np.abs(np.abs(u[:, 2]) - CYL_H / 2).max() * s <= tol
+        # the caps: two planar regions, exact, on the true caps
+        assert len(surf.regions) == 2
+        cap = surf.region >= 0
+        assert surf.exact[cap].all()
+        u = ((surf.vertices[np.unique(surf.faces[cap])] - t) @ R) / s
+        assert np.abs(np.abs(u[:, 2]) - CYL_H / 2).max() * s <= 0.5 * tol
+        # the surface samples against the truth (noise 1e-4 x size on top of the tolerance)
+        rst, _ = triangle_grid(6)
+        X = tri_eval(surf.patches.reshape(-1, 15, 3), rst, 4).reshape(-1, 3)
+        assert truth(X).max() <= tol

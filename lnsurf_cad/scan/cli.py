@@ -88,6 +88,11 @@ def summary(args, res, offsets, out_path, times, o) -> None:
     print(f"  faceting    the scan's triangles stand up to {fac:.3g} ({fac / size:.1e} x size) "
           f"off a smooth surface through their vertices and normals (PN triangles){below}",
           file=o)
+    n_crease = int(np.count_nonzero(s.crease_edges))
+    n_planar = int(np.count_nonzero(np.asarray(s.region) >= 0))
+    print(f"  features    {n_crease} crease edge(s) kept as C0 curves (each side its own "
+          f"normals), {len(s.regions)} planar region(s) of {n_planar} element(s) written as "
+          "exact plane faces", file=o)
     if res.undone_splits:
         print(f"  refinement  {res.undone_splits} split(s) undone: they made elements fold",
               file=o)

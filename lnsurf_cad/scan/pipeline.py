@@ -134,6 +134,7 @@ class _Run:
     faceting: np.ndarray | None = None  # (F,) PN sagitta of every scan triangle
     creases: ScanCreases | None = None
     crease_moved: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    placed: dict = field(default_factory=dict)  # id(surface) -> its vertices for refining
     frozen: np.ndarray | None = None  # raw midpoints whose split made elements fold
     undone: int = 0  # splits undone
 
@@ -253,6 +254,7 @@ def _round(run: _Run, X, F, N):
                    corner_normals=CN)
     dmesh = clean_mesh(mesh)
     surface = interpolate(dmesh, allow_folds=True)
+    run.placed[id(surface)] = _inserted_on_reference(run, surface, X)
     bad = np.flatnonzero(np.isin(surface.status, BAD_STATUS))
     if len(bad):  # the folded elements and their neighbours
         near_bad = np.flatnonzero(np.isin(surface.faces, surface.faces[bad]).any(axis=1))
@@ -310,7 +312,7 @@ def _refine(run: _Run, surface, marked):
     the reference, with its normals.  Triangles whose split was undone before (it made
     elements fold) are not split again.  Returns (points, faces, normals, step), or None
     when nothing is left to split."""
-    V = np.asarray(surface.vertices, float)
+    V = run.placed.get(id(surface), np.asarray(surface.vertices, float))
     marked = _not_frozen(run, V, surface.faces, marked)
     if not len(marked):
         return None
@@ -352,6 +354,18 @@ def _undo_folding_splits(run: _Run, folded_surface, bad, step: _Step):
     run.frozen = frozen if run.frozen is None else np.concatenate([run.frozen, frozen])
     run.undone += len(own)
     return _refine(run, step.surface, step.marked)
+
+
+def _inserted_on_reference(run: _Run, surface, X) -> np.ndarray:
+    """The surface's vertices for the next round: the vertices the build inserted (it
+    bisects elements that fold, at points of its own curves) moved onto the reference."""
+    V = np.asarray(surface.vertices, float).copy()
+    if len(V) > len(X):
+        d, _ = cKDTree(np.asarray(X, float)).query(V)
+        new = d > 1e-12 * run.size
+        if new.any():
+            V[new] = _place(run, V[new])[0]
+    return V
 
 
 def _split_points(run: _Run, surface, V, ends):
