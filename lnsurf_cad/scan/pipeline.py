@@ -3,20 +3,24 @@
 :func:`convert_mesh` chooses its own vertices, as ``convert`` does for CAD faces:
 
 1. clean the scan (:func:`lnsurf_cad.clean_mesh`: duplicates, seams, non-manifold
-   sheets, orientation, normals estimated where missing);
+   sheets, orientation, normals estimated where missing, creases);
 2. a smooth reference for positions and normals (:mod:`.reference`, MLS quadrics over
-   about 30 scan vertices, robust to scan noise);
+   12 scan vertices for positions and 48 for normals, robust to scan noise), and the
+   scan's own faceting (:mod:`.facets`);
 3. decimate the scan to a target number of triangles (quadric error metrics,
-   ``fast_simplification``) and move the kept vertices onto the
-   reference, with the reference normals;
-4. build the LN surface through them (:func:`lnsurf_cad.interpolate`: creases, fallback
-   elements, certified regularity);
+   ``fast_simplification``), cut along its crease chains if it has any (:mod:`.features`:
+   the crease vertices are kept), and move the other vertices onto the reference, with
+   its normals;
+4. give each side of a crease its own normals, flatten planar parts into exact plane
+   faces (:mod:`.features`), and build the LN surface (:func:`lnsurf_cad.interpolate`:
+   creases, fallback elements, certified regularity);
 5. measure the deviation both ways against the **input mesh** (:mod:`.distance`): every
    scan vertex to the LN surface (a fine tessellation plus its measured chordal
    error, an upper bound) and LN samples to the scan's triangles;
-6. where the deviation exceeds the tolerance, or elements fold, bisect the longest
-   edge of those triangles (:mod:`.refine`, conforming), move the new points onto the
-   reference, and repeat.
+6. where the deviation exceeds the tolerance, bisect the longest edge of those
+   triangles (:mod:`.refine`, conforming; crease edges at a crease vertex of the scan),
+   move the new points onto the reference, and repeat.  A step that makes elements fold
+   is redone without its splits near the folds, which are never tried again.
 
 Each stage is a function over the small :class:`_Run` state.
 """
