@@ -279,15 +279,18 @@ def _next_mesh(run: _Run, r: Round, marked, surface, step, cap: int):
 
     Regular round: bisect the elements beyond the tolerance.  Folded round after a regular
     one: undo the splits of the last step near the folds and redo the others (refining
-    around a fold does not cure it: measured on the bunnies).  Folded before any regular
+    around a fold does not cure it: measured on the bunnies), FOLD_ROUNDS times in a row
+    at most.  Folded before any regular
     round: refine around the folds, FOLD_ROUNDS times at most.  Stop when nothing is
     marked, at ``cap`` triangles, or after STALE_ROUNDS regular rounds without a closer
     surface."""
     if r.not_regular:
-        if step is not None:
+        in_a_row = next((i for i, q in enumerate(reversed(run.rounds)) if not q.not_regular),
+                        len(run.rounds))
+        if step is not None and in_a_row < FOLD_ROUNDS:
             bad = np.flatnonzero(np.isin(surface.status, BAD_STATUS))
             return _undo_folding_splits(run, surface, bad, step)
-        if sum(1 for q in run.rounds if q.not_regular) >= FOLD_ROUNDS:
+        if step is not None or sum(1 for q in run.rounds if q.not_regular) >= FOLD_ROUNDS:
             return None
         nxt = _refine(run, surface, marked)
         return None if nxt is None else nxt[:3] + (None,)  # nothing regular to go back to
@@ -346,14 +349,19 @@ def _not_frozen(run: _Run, V, faces, marked) -> np.ndarray:
 
 def _undo_folding_splits(run: _Run, folded_surface, bad, step: _Step):
     """Freeze the midpoints of the last step near the folded elements ``bad`` (within
-    twice their longest edge of their centres) and redo the step without them."""
+    twice their longest edge of their centres, at most three median edges of the mesh: a
+    sliver's longest edge can span the model) and redo the step without them."""
     V = np.asarray(folded_surface.vertices, float)
-    P = V[folded_surface.faces[bad]]
-    reach = 2.0 * np.linalg.norm(np.roll(P, -1, axis=1) - P, axis=2).max(axis=1)
+    F = folded_surface.faces
+    median = float(np.median(np.linalg.norm(V[np.roll(F, -1, axis=1)] - V[F], axis=2)))
+    P = V[F[bad]]
+    reach = np.minimum(2.0 * np.linalg.norm(np.roll(P, -1, axis=1) - P, axis=2).max(axis=1),
+                       3.0 * median)
     d, i = cKDTree(P.mean(axis=1)).query(step.midpoints)
     own = np.flatnonzero(d <= reach[i])
-    if not len(own):  # the folds are not near the new points: freeze the whole step
-        own = np.arange(len(step.midpoints))
+    if not len(own):  # the folds are not near the new points: the nearest ones
+        _, own = cKDTree(step.midpoints).query(P.mean(axis=1), k=min(3, len(step.midpoints)))
+        own = np.unique(own)
     frozen = step.midpoints[own]
     run.frozen = frozen if run.frozen is None else np.concatenate([run.frozen, frozen])
     run.undone += len(own)
@@ -362,13 +370,17 @@ def _undo_folding_splits(run: _Run, folded_surface, bad, step: _Step):
 
 def _inserted_on_reference(run: _Run, surface, X) -> np.ndarray:
     """The surface's vertices for the next round: the vertices the build inserted (it
-    bisects elements that fold, at points of its own curves) moved onto the reference."""
+    bisects elements that fold, at points of its own curves) moved onto the reference
+    where they are more than tol / 4 from the scan (one 2.5 tol inside a cylinder had
+    kept its scan from the tolerance; the centres of split crease ears are left alone:
+    moved onto the rounded reference they folded)."""
     V = np.asarray(surface.vertices, float).copy()
     if len(V) > len(X):
         d, _ = cKDTree(np.asarray(X, float)).query(V)
-        new = d > 1e-12 * run.size
-        if new.any():
-            V[new] = _place(run, V[new])[0]
+        new = np.flatnonzero(d > 1e-12 * run.size)
+        if len(new):
+            far = new[run.triangles.distance(V[new]) > 0.25 * run.tol]
+            V[far] = _place(run, V[far])[0]
     return V
 
 
