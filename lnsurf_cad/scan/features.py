@@ -185,7 +185,7 @@ FLAT_ANGLE = 1.0
 FLAT_TOL = 0.5
 
 
-def flatten_planes(X, F, CN, tol: float):
+def flatten_planes(X, F, CN, tol: float, crease=None):
     """Planar parts of the coarse mesh made exactly planar (step 4).
 
     A scanned plane (the cap of a cylinder, the face of a block) comes out of the
@@ -195,8 +195,10 @@ def flatten_planes(X, F, CN, tol: float):
     their vertices (and that face its side), all of them within FLAT_TOL × tol of it, are moved onto
     that plane with its normal, so that the build writes them as trimmed plane faces
     (exact).  A vertex on the region's border takes the plane's normal in its other faces
-    too where theirs is within FLAT_ANGLE of it (a tangent blend), and keeps them at a
-    crease.
+    too where theirs is within FLAT_ANGLE of it (a tangent blend) or where it is not a
+    crease vertex (``crease``: a second normal there would be a crease vertex without
+    crease edges, and on a cylinder scan such a rim element folded in every round), and
+    keeps them at a crease.
 
     Returns:
         (points, corner normals, number of planar regions, faces in them).
@@ -243,11 +245,42 @@ def flatten_planes(X, F, CN, tol: float):
         if (np.abs(h).max() > FLAT_TOL * tol
                 or (np.einsum("fkd,d->fk", CN[faces], n) < cos_flat).any()):
             continue
+        faces = _grow_plane(X, F, CN, fn, faces, c, n, tol, label)
+        verts = np.unique(F[faces])
+        h = (X[verts] - c) @ n
         X[verts] -= h[:, None] * n
         CN[faces] = n
         at = np.isin(F, verts)
         blend = at & (np.einsum("fkd,d->fk", CN, n) >= cos_flat)
+        if crease is not None:  # a border vertex off the creases: one normal, the plane's
+            blend |= at & ~np.asarray(crease, bool)[F]
         CN[blend] = n
         regions += 1
         faces_in += len(faces)
     return X, CN, regions, faces_in
+
+
+#: faces next to a planar region join it if they lie on its plane (FLAT_TOL) and their
+#: corner normals are within this angle (degrees) of its normal: at a crease the
+#: one-sided normal fits are a few degrees off (3-6° on the cylinder's rims), and a
+#: thin flat element there with those normals folded in every round
+GROW_ANGLE = 10.0
+
+
+def _grow_plane(X, F, CN, fn, faces, c, n, tol, label, passes: int = 4) -> np.ndarray:
+    """The region's faces with the faces next to it that lie on its plane."""
+    cos_grow = np.cos(np.radians(GROW_ANGLE))
+    on_plane = np.abs((X - c) @ n) <= FLAT_TOL * tol
+    fits = (on_plane[F].all(axis=1) & (fn @ n > 0)
+            & (np.einsum("fkd,d->fk", CN, n) >= cos_grow).all(axis=1) & (label < 0))
+    inside = np.zeros(len(F), bool)
+    inside[faces] = True
+    for _ in range(passes):
+        touched = np.zeros(len(X), int)
+        np.add.at(touched, np.unique(F[inside]), 1)
+        near = (touched[F] > 0).sum(axis=1) >= 2  # shares an edge's two ends
+        new = near & fits & ~inside
+        if not new.any():
+            break
+        inside |= new
+    return np.flatnonzero(inside)

@@ -250,7 +250,7 @@ def _round(run: _Run, X, F, N):
     crease = _is_crease(run, X)
     CN = side_corner_normals(run.reference, X, F, N, crease, NORMAL_NEIGHBOURS)
     X0 = np.asarray(X, float)
-    X, CN, _regions, _flat = flatten_planes(X0, F, CN, run.tol)
+    X, CN, _regions, _flat = flatten_planes(X0, F, CN, run.tol, crease)
     moved = crease & np.any(X != X0, axis=1)  # crease vertices moved onto a plane
     if moved.any():
         run.crease_moved = np.concatenate([run.crease_moved, X[moved]])
