@@ -5,14 +5,17 @@ A scan's triangles are chords of the scanned surface.  Where they are large agai
 curvature (the ears of a decimated bunny), every smooth surface through the scan's
 vertices leaves them by the triangles' sagitta: the LN surface through *every* vertex of
 ``bunny_ipc.ply`` is 1.0e-2 × size from its triangles (44 % of its elements beyond
-1e-3 × size), and of ``bunny.ply`` 3.4e-3 × size.  So "surface to scan" is measured to
-the scan's triangles *curved by the scan's own vertex normals*: the cubic PN triangle of
-Vlachos, Peters, Boyd and Mitchell (2001), which interpolates the three vertices and is
-tangent to their normals (its edges depend on the edge's two ends only, so it is C⁰
-across the scan).  :func:`pn_normal_offset` gives its offset along the triangle's normal
-at a barycentric point; the distance to the curved scan is that of the closest point of
-the flat triangle moved by this offset.  The distance to the flat triangles is measured
-and reported beside it.
+1e-3 × size), and of ``bunny.ply`` 3.4e-3 × size.  The measure of that is the cubic PN
+triangle of Vlachos, Peters, Boyd and Mitchell (2001), which interpolates the three
+vertices and is tangent to their normals (its edges depend on the edge's two ends only,
+so it is C⁰ across the scan): :func:`pn_normal_offset` gives its offset along the
+triangle's normal at a barycentric point, :meth:`CurvedScan.faceting` the largest one of
+each triangle (the conversion reports the scan's largest).  :meth:`CurvedScan.distances`
+measures points against the flat and the curved triangles (the distance to the curved
+scan is that of the closest point of the flat triangle moved by this offset).  It is not
+the conversion's criterion: the interpolant of every vertex of ``bunny_ipc.ply`` is still
+4.9e-3 × size from the curved scan, as two smooth surfaces through the same coarse
+triangles differ by that much; the conversion judges the flat triangles.
 """
 
 from __future__ import annotations

@@ -8,10 +8,11 @@ So the creases the cleaning found on the scan (dihedral angles above the crease 
 or split normals: :func:`lnsurf_cad.clean_mesh`) are carried through:
 
 1. **Decimation cut along the creases.**  Every wedge of the scan (the corners of one
-   vertex on one smooth side) becomes a vertex of its own, so the scan falls apart along
-   its crease edges into smooth pieces; the pieces are decimated with their borders kept
-   (``fast_simplification``, ``preserve_border``), and the copies of a crease vertex,
-   left at the same position, are merged again.  The crease vertices are therefore scan
+   vertex on one smooth side) becomes a vertex of its own (:func:`cut_along_creases`),
+   so the scan falls apart along its crease edges into smooth pieces; the pieces are
+   decimated with their borders kept (``fast_simplification``, ``preserve_border``), and
+   the copies of a crease vertex, left at the same position, are merged again
+   (:func:`merge_copies`).  The crease vertices are therefore scan
    vertices on the crease, and every coarse edge along a crease is a chord of it.  (The
    borders of the scan's holes are kept as well.)
 2. **One normal per side.**  At a crease vertex every face corner gets the normal of its
@@ -34,6 +35,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..mesh.clean import corner_wedges
+from ..mesh.topology import edge_face_table, mesh_edges
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,6 @@ def _long_creases_only(scan, F) -> np.ndarray:
     from scipy.sparse.csgraph import connected_components
 
     from ..mesh.clean import crease_edge_mask
-    from ..mesh.topology import mesh_edges
 
     cn = np.asarray(scan.face_corner_normals(), float).copy()
     wedge, _n = corner_wedges(F, cn)
@@ -92,43 +93,49 @@ def _long_creases_only(scan, F) -> np.ndarray:
     nv = len(scan.vertices)
     g = coo_matrix((np.ones(len(ends)), (ends[:, 0], ends[:, 1])), shape=(nv, nv))
     _, label = connected_components(g, directed=False)
-    size = np.bincount(label[ends[:, 0]], minlength=label.max() + 1)
+    chain = label[ends[:, 0]]
+    long_edge = np.bincount(chain, minlength=label.max() + 1)[chain] >= MIN_CHAIN
     short = np.zeros(nv, bool)
-    short[ends[size[label[ends[:, 0]]] < MIN_CHAIN].ravel()] = True
-    long_v = np.zeros(nv, bool)
-    long_v[ends[size[label[ends[:, 0]]] >= MIN_CHAIN].ravel()] = True
-    smooth = short & ~long_v
-    if smooth.any():
-        mean = np.zeros((nv, 3))
-        np.add.at(mean, F.ravel(), cn.reshape(-1, 3))
-        mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
-        at = smooth[F]
+    short[ends[~long_edge].ravel()] = True
+    short[ends[long_edge].ravel()] = False  # (a vertex of a long chain stays a crease)
+    if short.any():
+        mean = mean_vertex_normals(scan)
+        at = short[F]
         cn[at] = mean[F[at]]
     return cn
 
 
-def decimate_cut(scan, creases: ScanCreases, target: int):
-    """Quadric-error decimation of the scan cut along its creases (step 1).
+def mean_vertex_normals(scan) -> np.ndarray:
+    """(V, 3) one unit normal per vertex of a cleaned mesh: the mean of its corner normals
+    at creases, its own normal elsewhere."""
+    N = np.asarray(scan.normals, dtype=float)
+    cn = getattr(scan, "corner_normals", None)
+    if cn is None:
+        return N
+    acc = np.zeros_like(N)
+    np.add.at(acc, np.asarray(scan.faces).ravel(), np.asarray(cn, float).reshape(-1, 3))
+    n = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.where(n > 0, acc / np.where(n > 0, n, 1.0), N)
 
-    Returns:
-        (points (V, 3), faces (T, 3), crease (V,) bool: crease vertices).
-    """
-    import fast_simplification
 
+def cut_along_creases(scan, creases: ScanCreases):
+    """The scan with one point per wedge (step 1): (points (W, 3), faces (F, 3)), the
+    smooth pieces meeting along the creases only at coincident points."""
     F = np.asarray(scan.faces, np.int64)
     w_vertex = np.zeros(creases.n_wedges, np.int64)
     w_vertex[creases.wedge.ravel()] = F.ravel()
-    Vc = np.ascontiguousarray(np.asarray(scan.vertices, float)[w_vertex])
-    Fc = np.ascontiguousarray(creases.wedge, dtype=np.int32)
-    if target < len(Fc):
-        Vc, Fc = fast_simplification.simplify(Vc, Fc, target_count=int(target),
-                                              preserve_border=True)
-    used = np.unique(Fc)  # (the decimation may leave unused points)
-    V, inv = np.unique(np.asarray(Vc, float)[used], axis=0, return_inverse=True)
-    remap = np.full(len(Vc), -1, np.int64)
+    return np.asarray(scan.vertices, float)[w_vertex], creases.wedge
+
+
+def merge_copies(V, F):
+    """Points at the same position merged (step 1, after the decimation), unused points
+    dropped: (points, faces)."""
+    F = np.asarray(F, np.int64)
+    used = np.unique(F)
+    P, inv = np.unique(np.asarray(V, float)[used], axis=0, return_inverse=True)
+    remap = np.full(len(V), -1, np.int64)
     remap[used] = inv.ravel()
-    copies = np.bincount(inv.ravel(), minlength=len(V))
-    return V, remap[np.asarray(Fc, np.int64)], copies > 1
+    return P, remap[F]
 
 
 def side_corner_normals(reference, X, F, N, crease, neighbours: int) -> np.ndarray:
@@ -150,7 +157,7 @@ def side_corner_normals(reference, X, F, N, crease, neighbours: int) -> np.ndarr
     return CN
 
 
-def crease_midpoints(creases: ScanCreases, V, ends, is_crease_edge) -> tuple:
+def crease_midpoints(creases: ScanCreases, V, ends, is_crease_edge) -> np.ndarray:
     """Points for splitting edges (step 3): the chord midpoints, except on crease edges,
     which are split at the scan's crease vertex nearest to the midpoint (when it lies
     well inside the edge).
@@ -159,14 +166,13 @@ def crease_midpoints(creases: ScanCreases, V, ends, is_crease_edge) -> tuple:
         V: (n, 3) points; ends: (m, 2) the edges to split; is_crease_edge: (m,) bool.
 
     Returns:
-        (points (m, 3), on_crease (m,) bool: the point is a crease vertex).
+        (m, 3) points.
     """
     A, B = V[ends[:, 0]], V[ends[:, 1]]
     mid = 0.5 * (A + B)
-    on = np.asarray(is_crease_edge, bool).copy()
-    if not on.any() or not creases.any:
-        return mid, np.zeros(len(mid), bool)
-    sel = np.flatnonzero(on)
+    if not np.any(is_crease_edge) or not creases.any:
+        return mid
+    sel = np.flatnonzero(is_crease_edge)
     _, j = creases.tree.query(mid[sel])
     P = creases.points[j]
     L = np.linalg.norm(B[sel] - A[sel], axis=1)
@@ -174,12 +180,11 @@ def crease_midpoints(creases: ScanCreases, V, ends, is_crease_edge) -> tuple:
               & (np.linalg.norm(P - B[sel], axis=1) > 0.25 * L)
               & (np.linalg.norm(P - mid[sel], axis=1) < 0.5 * L))
     mid[sel[inside]] = P[inside]
-    on[sel[~inside]] = False
-    return mid, on
+    return mid
 
 
-#: faces whose corner normals and own normal lie within this angle (degrees) of their
-#: region's plane are flattened onto it
+#: faces whose corner normals lie within this angle (degrees) of their region's plane
+#: are flattened onto it
 FLAT_ANGLE = 1.0
 #: ... if the region's vertices lie within this fraction of the tolerance of the plane
 FLAT_TOL = 0.5
@@ -192,16 +197,17 @@ def flatten_planes(X, F, CN, tol: float, crease=None):
     reference with normals that differ by noise, and its LN or fallback elements fold
     (23 of the 30 folded elements of the cylinder's first round were on its caps).
     Connected faces whose corner normals lie within FLAT_ANGLE of a plane fitted to
-    their vertices (and that face its side), all of them within FLAT_TOL × tol of it, are moved onto
-    that plane with its normal, so that the build writes them as trimmed plane faces
-    (exact).  A vertex on the region's border takes the plane's normal in its other faces
-    too where theirs is within FLAT_ANGLE of it (a tangent blend) or where it is not a
+    their vertices (and that face its side), all of them within FLAT_TOL × tol of it,
+    with the faces next to them that lie on it (:func:`_grow_plane`), are moved onto that
+    plane with its normal, so that the build writes them as trimmed plane faces (exact).
+    A vertex on the region's border takes the plane's normal in its other faces too
+    where theirs is within FLAT_ANGLE of it (a tangent blend) or where it is not a
     crease vertex (``crease``: a second normal there would be a crease vertex without
     crease edges, and on a cylinder scan such a rim element folded in every round), and
     keeps them at a crease.
 
     Returns:
-        (points, corner normals, number of planar regions, faces in them).
+        (points, corner normals).
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -218,21 +224,13 @@ def flatten_planes(X, F, CN, tol: float, crease=None):
     flat = (np.einsum("fkd,fd->fk", CN, mean) >= cos_flat).all(axis=1) & (
         np.einsum("fd,fd->f", fn, mean) > 0)
     # flat faces joined across edges where their normals agree
-    pairs = []
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        pairs.append(np.stack([np.minimum(F[:, a], F[:, b]), np.maximum(F[:, a], F[:, b]),
-                               np.arange(len(F))], axis=1))
-    P = np.concatenate(pairs)
-    P = P[flat[P[:, 2]]]
-    order = np.lexsort((P[:, 1], P[:, 0]))
-    P = P[order]
-    same = (P[1:, 0] == P[:-1, 0]) & (P[1:, 1] == P[:-1, 1])
-    f1, f2 = P[:-1, 2][same], P[1:, 2][same]
+    f1, f2 = edge_face_table(mesh_edges(F)[1]).T
+    two = (f2 >= 0) & flat[f1] & flat[np.maximum(f2, 0)]
+    f1, f2 = f1[two], f2[two]
     ok = np.einsum("ij,ij->i", mean[f1], mean[f2]) >= cos_flat
     g = coo_matrix((np.ones(ok.sum()), (f1[ok], f2[ok])), shape=(len(F),) * 2)
     _, label = connected_components(g, directed=False)
     label = np.where(flat, label, -1)
-    regions = faces_in = 0
     for r in np.unique(label[label >= 0]):
         faces = np.flatnonzero(label == r)
         if len(faces) < 2:
@@ -255,9 +253,7 @@ def flatten_planes(X, F, CN, tol: float, crease=None):
         if crease is not None:  # a border vertex off the creases: one normal, the plane's
             blend |= at & ~np.asarray(crease, bool)[F]
         CN[blend] = n
-        regions += 1
-        faces_in += len(faces)
-    return X, CN, regions, faces_in
+    return X, CN
 
 
 #: faces next to a planar region join it if they lie on its plane (FLAT_TOL) and their

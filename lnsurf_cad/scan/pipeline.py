@@ -41,8 +41,10 @@ from .facets import CurvedScan
 from .features import (
     ScanCreases,
     crease_midpoints,
-    decimate_cut,
+    cut_along_creases,
     flatten_planes,
+    mean_vertex_normals,
+    merge_copies,
     side_corner_normals,
 )
 from .reference import SmoothReference
@@ -135,7 +137,7 @@ class _Run:
     size: float
     rounds: list = field(default_factory=list)
     best: tuple | None = None  # (surface, cleaned mesh, Deviation) of the closest round
-    faceting: np.ndarray | None = None  # (F,) PN sagitta of every scan triangle
+    faceting: float = 0.0  # largest PN sagitta of the scan's triangles
     creases: ScanCreases | None = None
     crease_moved: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     placed: dict = field(default_factory=dict)  # id(surface) -> its vertices for refining
@@ -174,8 +176,7 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
     n_in = len(run.scan.faces)
     cap = int(min(max_triangles or n_in, n_in))
     target = int(min(cap, max(start or n_in // FIRST_REDUCTION, MIN_TRIANGLES)))
-    V, F = (decimate_cut(run.scan, run.creases, target) if run.creases.any
-            else _decimate(run.scan, target))[:2]
+    V, F = _decimate(run.scan, run.creases, target)
     X0, N0 = _place(run, V)
     mesh_k = (X0, F, N0, None)  # points, faces, normals, the step that made them
     for k in range(max_rounds):
@@ -197,7 +198,7 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
                           input_triangles=n_in, tol=float(tol), to_surface=dev.to_surface,
                           to_scan=dev.to_scan, rounds=tuple(run.rounds),
                           seconds=time.perf_counter() - t0, notes=tuple(run.scan.notes),
-                          faceting=float(run.faceting.max()), undone_splits=run.undone)
+                          faceting=run.faceting, undone_splits=run.undone)
 
 
 def _src(mesh) -> str:
@@ -215,27 +216,15 @@ def _start(mesh, tol: float) -> _Run:
     V, F = np.asarray(scan.vertices, float), np.asarray(scan.faces, np.int64)
     if len(F) < 4:
         raise InputError(f"{_src(mesh)}a scan needs at least 4 triangles, not {len(F)}")
-    normals = _vertex_normals(scan)
+    normals = mean_vertex_normals(scan)
     ref = SmoothReference.from_mesh(V, F, normals)
     size = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     triangles = TriangleSet.of(V, F)
     corner = (np.asarray(scan.corner_normals, float) if scan.corner_normals is not None
               else normals[F])
     return _Run(scan=scan, reference=ref, triangles=triangles, tol=float(tol), size=size,
-                faceting=CurvedScan(triangles, corner).faceting(), creases=ScanCreases.of(scan))
-
-
-def _vertex_normals(scan) -> np.ndarray:
-    """One unit normal per scan vertex (the mean of its corner normals at creases)."""
-    N = np.asarray(scan.normals, dtype=float)
-    cn = getattr(scan, "corner_normals", None)
-    if cn is None:
-        return N
-    acc = np.zeros_like(N)
-    for k in range(3):
-        np.add.at(acc, scan.faces[:, k], cn[:, k])
-    n = np.linalg.norm(acc, axis=1, keepdims=True)
-    return np.where(n > 0, acc / np.where(n > 0, n, 1.0), N)
+                faceting=float(CurvedScan(triangles, corner).faceting().max()),
+                creases=ScanCreases.of(scan))
 
 
 def _round(run: _Run, X, F, N):
@@ -250,7 +239,7 @@ def _round(run: _Run, X, F, N):
     crease = _is_crease(run, X)
     CN = side_corner_normals(run.reference, X, F, N, crease, NORMAL_NEIGHBOURS)
     X0 = np.asarray(X, float)
-    X, CN, _regions, _flat = flatten_planes(X0, F, CN, run.tol, crease)
+    X, CN = flatten_planes(X0, F, CN, run.tol, crease)
     moved = crease & np.any(X != X0, axis=1)  # crease vertices moved onto a plane
     if moved.any():
         run.crease_moved = np.concatenate([run.crease_moved, X[moved]])
@@ -391,7 +380,7 @@ def _split_points(run: _Run, surface, V, ends):
     crease = surface.edges[surface.crease_edges]
     keys = np.sort(ends, axis=1) @ np.array([n, 1])
     on = np.isin(keys, crease[:, 0] * n + crease[:, 1])
-    return crease_midpoints(run.creases, V, ends, on)[0]
+    return crease_midpoints(run.creases, V, ends, on)
 
 
 def _is_crease(run: _Run, X) -> np.ndarray:
@@ -436,20 +425,25 @@ def _on_reference(run: _Run, points):
     return X, N
 
 
-def _decimate(scan, target: int):
-    """Quadric-error decimation of the scan to about ``target`` triangles (borders may move:
-    keeping every border vertex of a scan with holes made far more elements fold)."""
+def _decimate(scan, creases: ScanCreases, target: int):
+    """Quadric-error decimation of the scan to about ``target`` triangles.  Cut along its
+    creases, if it has any, with the cut borders kept (:mod:`.features`, step 1);
+    otherwise borders may move (keeping every border vertex of a scan with holes made
+    far more elements fold)."""
     try:
         import fast_simplification
     except ImportError as e:  # pragma: no cover
         raise InputError("converting a mesh needs the package fast-simplification "
                          "(pip install fast-simplification)") from e
-    V = np.ascontiguousarray(scan.vertices, dtype=float)
-    F = np.ascontiguousarray(scan.faces, dtype=np.int32)
-    if target >= len(F):
-        return V, np.asarray(F, dtype=np.int64)
-    Vd, Fd = fast_simplification.simplify(V, F, target_count=int(target))
-    return np.asarray(Vd, float), np.asarray(Fd, np.int64)
+    V, F = ((cut_along_creases(scan, creases)) if creases.any
+            else (np.asarray(scan.vertices, float), np.asarray(scan.faces)))
+    V = np.ascontiguousarray(V, dtype=float)
+    F = np.ascontiguousarray(F, dtype=np.int32)
+    if target < len(F):
+        V, F = fast_simplification.simplify(V, F, target_count=int(target),
+                                            preserve_border=creases.any)
+    V, F = np.asarray(V, float), np.asarray(F, np.int64)
+    return merge_copies(V, F) if creases.any else (V, F)
 
 
 # ---------------------------------------------------------------------- deviation
