@@ -63,7 +63,11 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
     interp = np.linalg.norm(x[:, 0] - surface.vertices[corner], axis=1).max() / size
     cn = surface.corner_normals[:, [1, 2, 0]].reshape(-1, 3)  # each side its own normal
     cn = cn / np.linalg.norm(cn, axis=1, keepdims=True)
-    nang = _angle(n[:, 0], cn).max()
+    # an element of a planar region is written as part of one trimmed plane face (its
+    # normal is the plane's, exactly); its patches are not output geometry (a flat facet
+    # bounded by crease curves may have a reflex corner that no triangular patch spans)
+    patch_geometry = np.repeat(np.asarray(surface.region) < 0, 3)
+    nang = _angle(n[patch_geometry, 0], cn[patch_geometry]).max(initial=0.0)
 
     u = (np.arange(samples_per_edge) + 0.5) / samples_per_edge
     g1, gap = 0.0, 0.0
@@ -88,17 +92,18 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
         if smooth.any():
             g1 = max(g1, _angle(sides[0][1][smooth], sides[1][1][smooth]).max())
     # inner edges: r = 0 of sub-patch l against s = 0 of sub-patch l+1
+    Pe = P[np.asarray(surface.region) < 0]  # (planar regions: one plane face each)
     for l in range(3):
-        a = np.broadcast_to(np.stack([0 * u, 1 - u, u], axis=-1), (T, len(u), 3))
-        b = np.broadcast_to(np.stack([1 - u, 0 * u, u], axis=-1), (T, len(u), 3))
-        xa, na = _points_normals(P[:, l], a)
-        xb, nb = _points_normals(P[:, (l + 1) % 3], b)
-        gap = max(gap, np.linalg.norm(xa - xb, axis=-1).max() / size)
-        g1 = max(g1, _angle(na, nb).max())
+        a = np.broadcast_to(np.stack([0 * u, 1 - u, u], axis=-1), (len(Pe), len(u), 3))
+        b = np.broadcast_to(np.stack([1 - u, 0 * u, u], axis=-1), (len(Pe), len(u), 3))
+        xa, na = _points_normals(Pe[:, l], a)
+        xb, nb = _points_normals(Pe[:, (l + 1) % 3], b)
+        gap = max(gap, np.linalg.norm(xa - xb, axis=-1).max(initial=0.0) / size)
+        g1 = max(g1, _angle(na, nb).max(initial=0.0))
     # LN property inside: derivative normal parallel to the linear field
     rng = np.random.default_rng(0)
     rs = rng.dirichlet(np.ones(3), size=16)
-    ex = np.asarray(surface.exact, bool)
+    ex = np.asarray(surface.exact, bool) & (np.asarray(surface.region) < 0)
     ln = 0.0
     if ex.any():  # only LN elements have a linear normal field
         x1x2 = surface.surface_normal(rs)[ex]

@@ -20,7 +20,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REAL = os.path.join(os.path.dirname(HERE), "samples", "real")
 
 MESHES = ["fuze.obj", "bunny_ipc.ply", "featuretype.ply", "bunny.ply", "bunny_sliver_crop.obj",
-          "bunny_fold_crop.obj"]
+          "bunny_fold_crop.obj", "turbine_blend_crop.obj"]
 # (STEP part, relative deflection, angular deflection)
 TESSELLATIONS = [
     ("ec_turbine-A.stp", 0.01, 0.5),
@@ -32,9 +32,8 @@ TESSELLATIONS = [
 ]
 # known to leave folded elements (measured; the issue stays open for them)
 KNOWN_FOLDS = {
-    "bunny.ply": "raw scan: 7 elements stay folded at crease caps (needles whose short edge "
-                 "is a detected crease, normals 60-90° apart)",
-    "bunny_fold_crop.obj": "one of bunny.ply's crease-cap folds, cut out",
+    "turbine_blend_crop.obj": "a degenerate CAD blend (faces of 1e-6 x the median area, given "
+                              "normals 50-110° from them): one element stays folded",
 }
 
 
@@ -124,3 +123,80 @@ def test_fold_over_sliver_of_a_scan_is_flipped_away(tmp_path, capsys):
     assert "1 edge flipped to remove fold-over slivers" in so and "status      ok" in so
     mesh = read_mesh(src)
     assert mesh.n_vertices == 39 and mesh.n_faces == 53  # no vertex added or lost
+
+
+def test_boundary_flaps_of_a_scan_are_removed():
+    """bunny.ply has flaps at its holes: faces with a boundary edge, 172° from both
+    neighbours, that no edge flip removes.  Their reversed normals pulled the estimated
+    normals at 5 vertices 85° off all their other faces, and every element there folded.
+    They are removed (and reported); no vertex other than unused ones is lost."""
+    import numpy as np
+
+    from lnsurf_cad.mesh import read_mesh
+    from lnsurf_cad.mesh.slivers import boundary_flaps
+
+    mesh = read_mesh(os.path.join(REAL, "bunny.ply"))
+    assert any("3 fold-over faces on the boundary removed" in n for n in mesh.notes)
+    V, F = np.asarray(mesh.vertices), mesh.faces
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    cos = np.einsum("fkd,fd->fk", mesh.face_corner_normals(), fn)
+    worst = np.ones(len(V))
+    np.minimum.at(worst, F.ravel(), cos.ravel())
+    assert np.count_nonzero(worst < np.cos(np.radians(80))) == 0
+    assert not boundary_flaps(V, F).any()
+
+
+def test_flap_on_the_boundary_of_a_sheet_is_removed():
+    """A synthetic sheet (random rigid motion) with one boundary triangle folded back over
+    its inner edge: removed, the other faces and every used vertex kept."""
+    import numpy as np
+
+    from lnsurf_cad.mesh import Mesh, clean_mesh
+
+    rng = np.random.default_rng(3)
+    n = 6
+    g = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2)
+    V = np.column_stack([g, 0.02 * (g**2).sum(1)]).astype(float)
+    faces = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a, b, c, d = i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1
+            faces += [[a, b, c], [a, c, d]]
+    # a flap: a new vertex beyond the edge (0,1)-(0,2) on the boundary i = 0, folded back
+    # over the sheet (its apex lies above the sheet, inside the first column)
+    V = np.vstack([V, [0.6, 1.5, 0.1]])
+    faces.append([1, 2, len(V) - 1][::-1])  # shares the boundary edge 1-2, reversed
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    V = (V @ Q.T) * 3.7 + rng.normal(size=3)
+    mesh = Mesh.from_arrays(V, np.array(faces))
+    out = clean_mesh(mesh)
+    assert any("1 fold-over face on the boundary removed" in t for t in out.notes), out.notes
+    assert out.n_faces == 2 * (n - 1) ** 2 and out.n_vertices == n * n
+
+
+def test_last_resort_turns_a_scan_crease_cap_into_a_flat_facet():
+    """bunny_fold_crop.obj: one element folded after every repair and insertion (a needle
+    whose short edge is a detected crease).  The last resort makes it a flat facet: its
+    corner normals become the face's, it is written in an exact plane face bounded by
+    crease curves, and the surface is regular; every vertex is still interpolated."""
+    import numpy as np
+
+    from lnsurf_cad.ln.build import interpolate_ln
+    from lnsurf_cad.mesh import read_mesh
+
+    mesh = read_mesh(os.path.join(REAL, "bunny_fold_crop.obj"))
+    s = interpolate_ln(mesh)  # raises if anything stays folded
+    assert s.info["flat_facets"] >= 1 and any("flat facets" in n for n in s.notes)
+    facet = np.nonzero(s.region >= 0)[0]
+    assert len(facet) >= 1
+    for t in facet:
+        p = s.vertices[s.faces[t]]
+        fn = np.cross(p[1] - p[0], p[2] - p[0])
+        fn /= np.linalg.norm(fn)
+        assert np.abs(s.corner_normals[t] @ fn - 1).max() < 1e-9  # its own plane's normal
+        # its crease curves lie in that plane (one trimmed plane face, exact)
+        for e in s.face_edges[t]:
+            assert np.abs((s.edge_cubics[e] - p[0]) @ fn).max() < 1e-9 * mesh.bbox_diagonal()
+    V = np.asarray(mesh.vertices)
+    assert np.abs(s.vertices[: len(V)] - V).max() == 0.0

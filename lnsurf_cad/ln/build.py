@@ -63,6 +63,8 @@ PARABOLIC_DET = 1e-6  # |det(m0, m1, m2)| of unit normals below this: (nearly) p
 DEMOTION_ROUNDS = 6  # rounds of turning LN neighbours of folded fallback elements
 PLANAR_TOL = 1e-12  # relative out-of-plane distance of a planar fallback element
 SPLIT_ROUNDS = 4  # rounds of bisecting the elements that stay folded
+FACET_ROUNDS = 2  # rounds of making the elements that still fold flat facets
+FACET_KEEP_ANGLE = 1.0  # a corner normal this close (degrees) to the face's is kept
 LN_GOOD = (REGULAR, REPAIRED_CENTRE, REPAIRED_LENGTHS)
 
 
@@ -165,7 +167,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         mesh, slivers = _sliver_flips(mesh)
         if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
             mesh, ears = split_ears(mesh)
-    best = None
+    best = first = None
     stale = 0
     last = SPLIT_ROUNDS + (mesh.normal_estimate is not None)  # (+ the normals-back round)
     for split_round in range(last + 1):
@@ -185,12 +187,15 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
             mesh, n_back = _normals_back(mesh, bad)
             reverted += n_back
             continue
+        if first is None:
+            first = (mesh, st, bad)  # before any vertex is inserted
         report(f"inserting vertices ({split_round + 1})", 0.8)  # (bisect.py)
         mesh, n = bisect_elements(mesh, st, bad)
         if n == 0:
             break
         inserted += n
     # the round with the fewest folds (inserting vertices can make it worse)
+    best, last = _last_resort(best, first, fallback, repair, report)
     _, mesh, st, out, exact, counts, fb, region, regions, rejected, inserted, reverted = best
     in_region = region >= 0
     out.status[in_region] = PLANAR_REGION
@@ -202,6 +207,14 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
                         "written as trimmed plane faces (exact)"
                         + (f"; {rejected} left as elements (their boundary crosses itself)"
                            if rejected else ""))
+    if last["facets"]:
+        notes.insert(0, f"{last['facets']} element(s) where no G1 element was regular made "
+                        "flat facets (exact planes, C0 to their neighbours): their corner "
+                        "normals turned to the face's normal; the vertices are kept")
+    if last["estimated"]:
+        notes.insert(0, f"{last['estimated']} corner normal(s) at the vertices of elements "
+                        "that folded after every repair replaced by estimates from their "
+                        f"faces (largest change {last['angle']:.3g}° with the facets)")
     if reverted:
         notes.insert(0, f"{reverted} normals set back to their estimate at the vertices of "
                         "elements that folded with the normals chosen for the edge curves")
@@ -229,6 +242,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         region=region, regions=tuple(regions),
         info=dict(input_vertices=n_input, inserted_vertices=inserted + ears,
                   split_ears=ears, flipped_edges=flips, normals_set_back=reverted,
+                  flat_facets=last["facets"], last_resort_normals=last["estimated"],
+                  last_resort_angle_deg=last["angle"],
                   face_lines=mesh.face_lines,
                   ln_not_regular_by_default=counts["default_bad"],
                   repaired_centre=counts["centre"], repaired_lengths=counts["lengths"],
@@ -281,6 +296,113 @@ def _planar_regions(st: _State):
     """Planar regions of the current build (:mod:`.planar`)."""
     return find_regions(st.V, st.faces, st.cn, st.face_edges, st.forward, st.edges, st.ef,
                         st.crease, st.cubics)
+
+
+def _last_resort(best, first, fallback: bool, repair: bool, report):
+    """For the elements that fold after every repair and insertion.
+
+    1. The normals at their vertices are replaced by estimates from the faces of each
+       side (:func:`_face_estimates`), on the mesh before any vertex was inserted
+       (``first``: mesh, build state, folded elements): CAD normals turned inside a
+       degenerate blend make every G¹ patch fold, and vertices inserted there inherit
+       them; the angle-weighted estimate keeps the surface smooth.
+    2. What still folds becomes flat facets (:func:`_flat_facets`): exact plane elements
+       bounded by crease curves (FACET_ROUNDS rounds).
+
+    The round with the fewest folds is kept (the input's own build when none helps).
+
+    Returns:
+        (the round kept, {"estimated": corners, "facets": elements, "angle": degrees}).
+    """
+    done = {"estimated": 0, "facets": 0, "angle": 0.0}
+    if not fallback or best[0] == 0:
+        return best, done
+    kept = (best, dict(done))
+
+    def rebuild(mesh):
+        st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
+        region, regions, rejected = _planar_regions(st)
+        n_bad = int(np.count_nonzero(np.isin(out.status, BAD_STATUS) & (region < 0)))
+        return n_bad, mesh, st, out, exact, counts, fb, region, regions, rejected
+
+    cur = best
+    if first is not None:
+        mesh0, st0, bad0 = first
+        n0 = len(st0.V)
+        still = best[2].faces[np.isin(best[3].status, BAD_STATUS) & (best[7] < 0)].ravel()
+        at = np.union1d(st0.faces[bad0].ravel(), still[still < n0])
+        report("last resort: normals from the faces", 0.85)
+        mesh, n, turned = _face_estimates(mesh0, st0, at)
+        cur = rebuild(mesh) + (0, best[11])  # (no inserted vertices in this round)
+        if cur[0] < best[0]:
+            done.update(estimated=n, angle=turned)
+            kept = (cur, dict(done))
+        else:  # the facets go on from the insertions
+            cur = best
+    for k in range(FACET_ROUNDS):
+        if cur[0] == 0:
+            break
+        _n, mesh, st, out, *_rest = cur
+        bad = np.nonzero(np.isin(out.status, BAD_STATUS) & (cur[7] < 0))[0]
+        report(f"last resort: flat facets ({k + 1})", 0.85)
+        mesh, turned = _flat_facets(mesh, st, bad)
+        done["facets"] += len(bad)
+        done["angle"] = max(done["angle"], turned)
+        cur = rebuild(mesh) + cur[10:]
+        if cur[0] < kept[0][0]:
+            kept = (cur, dict(done))
+    return kept
+
+
+def _face_estimates(mesh, st, vertices: np.ndarray):
+    """The mesh with the normals of every side (wedge) at ``vertices`` replaced by the
+    angle-weighted normal of that side's faces; the number of corners changed and the
+    largest change in degrees."""
+    from dataclasses import replace
+
+    V, F = st.V, st.faces
+    p = V[F]
+    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    acc = np.zeros((int(st.wedge.max()) + 1, 3))
+    for k in range(3):
+        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
+        ang = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
+        np.add.at(acc, st.wedge[:, k], fn * ang[:, None])
+    est = acc / np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-300)
+    at = np.isin(F, vertices)
+    cn = mesh.face_corner_normals().copy()
+    new = est[st.wedge]
+    cos = np.einsum("fkd,fkd->fk", cn, new)
+    change = at & (cos < np.cos(np.radians(FACET_KEEP_ANGLE)))
+    cn[change] = new[change]
+    turned = float(np.degrees(np.arccos(np.clip(cos[change], -1, 1))).max()) \
+        if change.any() else 0.0
+    return replace(mesh, corner_normals=cn, normal_estimate=None), int(change.sum()), turned
+
+
+def _flat_facets(mesh, st, bad: np.ndarray):
+    """The mesh with the corner normals of the elements ``bad`` set to their face normal
+    (kept where within FACET_KEEP_ANGLE of it), and the largest change in degrees.
+
+    A triangle whose given or estimated normals fold every G¹ patch over it (CAD normals
+    turned inside a degenerate blend; a scan's crease whose bisection left slivers) keeps
+    its vertices but takes its own plane's normal at its corners: the corners become new
+    wedges, its edges creases (one curve shared with the neighbour, along m_A × m_B), and
+    the element a planar one, exact.  The neighbours keep their normals."""
+    from dataclasses import replace
+
+    p = st.V[st.faces[bad]]
+    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    cn = mesh.face_corner_normals().copy()
+    old = cn[bad]
+    cos = np.einsum("kcd,kd->kc", old, fn)
+    keep = cos >= np.cos(np.radians(FACET_KEEP_ANGLE))
+    cn[bad] = np.where(keep[..., None], old, fn[:, None, :])
+    turned = float(np.degrees(np.arccos(np.clip(cos[~keep], -1, 1))).max()) if (~keep).any() \
+        else 0.0
+    return replace(mesh, corner_normals=cn, normal_estimate=None), turned
 
 
 def _normals_back(mesh, bad: np.ndarray):

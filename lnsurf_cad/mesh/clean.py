@@ -152,6 +152,7 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
     _orient(st, estimated=mesh.normals_estimated)
     if mesh.normals_estimated:
         _flip_fold_overs(st)
+        _drop_boundary_flaps(st)
     _creases(st, estimated=mesh.normals_estimated, crease_angle=crease_angle,
              smooth_angle=smooth_angle)
     if not mesh.normals_estimated:
@@ -428,6 +429,22 @@ def _flip_fold_overs(st: _Cleaning) -> None:
         st.face_quads[changed] = -1
     st.notes.append(f"{_count(flips, 'edge')} flipped to remove fold-over slivers (faces "
                     "reversed against their neighbours; the vertices are unchanged)")
+
+
+def _drop_boundary_flaps(st: _Cleaning) -> None:
+    """Meshes without normals: remove the fold-over faces on the boundary that no edge
+    flip removes (:func:`.slivers.boundary_flaps`); their vertices are kept where other
+    faces use them (the others are reported as unused)."""
+    from .slivers import boundary_flaps
+
+    drop = boundary_flaps(st.vertices, st.faces)
+    if not drop.any() or drop.all():
+        return
+    first = st.where_face(int(np.argmax(drop)))
+    st.keep_faces(~drop)
+    st.topology_changed = True
+    st.notes.append(f"{_count(int(drop.sum()), 'fold-over face')} on the boundary removed "
+                    f"(reversed against their neighbours, no edge to flip; first: {first})")
 
 
 def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: float) -> None:

@@ -132,6 +132,31 @@ def fold_over_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return (n_rev >= 2) | ((n_nb == 1) & (n_rev == 1))
 
 
+def boundary_flaps(vertices: np.ndarray, faces: np.ndarray, rounds: int = 4) -> np.ndarray:
+    """(F,) bool: fold-over faces on the mesh boundary that no edge flip can remove, and
+    the ones they uncover (a few rounds).
+
+    A scan's flap at a hole (measured on ``bunny.ply``: triangles of 0.15-0.3 × the median
+    area with a boundary edge, 172° from both neighbours) has no second neighbour to flip
+    with; its reversed normal pulls the estimated normals at its corners 85° off all their
+    other faces, and every G¹ element there folds.  Removing it keeps the mesh manifold
+    (only the boundary moves); its vertices stay where other faces use them.
+    """
+    from .topology import mesh_edges
+
+    drop = np.zeros(len(faces), bool)
+    for _ in range(rounds):
+        live = np.nonzero(~drop)[0]
+        sub = faces[live]
+        _edges, face_edges, _fw, counts = mesh_edges(sub)
+        on_boundary = (counts[face_edges] == 1).any(axis=1)
+        new = fold_over_faces(vertices, sub) & on_boundary
+        if not new.any():
+            break
+        drop[live[new]] = True
+    return drop
+
+
 def normals_without(vertices: np.ndarray, faces: np.ndarray, skip: np.ndarray) -> np.ndarray:
     """(V, 3) angle-weighted vertex normals from the faces not in ``skip`` (unit; a vertex
     with only skipped faces gets theirs)."""

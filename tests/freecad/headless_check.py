@@ -528,11 +528,11 @@ def main(R):
     if not (info["valid_object"] and info["shape_valid"] and gap <= 1e-9
             and info["MaxG1Angle"] <= 1e-8 and "fallback" in from_real.Status):
         R.fail(f"real Mesh object: {info}")
-    # issue 13 item 3: a real fold (53 triangles of bunny.ply, no normals) built with
-    # AllowFolds: the Status must say NOT REGULAR, never "ok"
+    # issue 13 item 3: a real fold (74 triangles of a tessellated turbine's degenerate
+    # blend, given normals) built with AllowFolds: the Status must say NOT REGULAR, never "ok"
     R.step("folded_status")
     folded = features.makeLNSurface(
-        source_file=os.path.join(REPO, "samples", "real", "bunny_fold_crop.obj"),
+        source_file=os.path.join(REPO, "samples", "real", "turbine_blend_crop.obj"),
         allow_folds=True, doc=doc, name="FoldedCrop")
     R["folded_case"] = {"Status": folded.Status, "shape_null": folded.Shape.isNull()}
     if (folded.Shape.isNull() or not folded.Status.startswith("NOT REGULAR: 1 elements")
