@@ -128,6 +128,39 @@ def test_reference_on_a_quadric_and_under_noise():
     assert np.sqrt(np.mean(fit**2)) < 0.75 * np.sqrt(np.mean(raw**2))
 
 
+def test_reference_follows_the_sheet_of_a_thin_part():
+    """Two parallel sheets 0.02 apart with opposite normals (a thin ear, under a random
+    similarity), and scan vertex copies at one position with opposite normals (the folded
+    sheets of a split non-manifold vertex, as at bunny.ply's holes).  A point nearer the
+    lower sheet goes onto the upper one when its mesh's normal says so (``sheet``); the
+    copies are left out of the reference, copies that agree become one point."""
+    R, t, sc = random_similarity(11)
+    g = np.linspace(-1, 1, 21)
+    x, y = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    top = np.stack([x, y, np.full_like(x, 0.01)], -1)
+    bottom = np.stack([x, y, np.full_like(x, -0.01)], -1)
+    P = np.concatenate([top, bottom])
+    N = np.concatenate([np.tile([0, 0, 1.0], (len(x), 1)), np.tile([0, 0, -1.0], (len(x), 1))])
+    ref = SmoothReference(points=(P @ R.T) * sc + t, normals=N @ R.T,
+                          tree=cKDTree((P @ R.T) * sc + t))
+    q = (np.array([[0.05, 0.05, -0.003], [-0.3, 0.2, -0.002]]) @ R.T) * sc + t
+    up = np.tile(np.array([0, 0, 1.0]) @ R.T, (2, 1))
+    X, n = ref.project(q, sheet=up)
+    assert np.abs((((X - t) / sc) @ R)[:, 2] - 0.01).max() < 1e-9  # on the upper sheet
+    assert np.einsum("pd,pd->p", n, up).min() > 1 - 1e-9
+    X0, _ = ref.project(q)  # the nearest vertex's sheet: the lower one
+    assert np.abs((((X0 - t) / sc) @ R)[:, 2] + 0.01).max() < 1e-9
+    # vertex copies at one position: opposite normals dropped, agreeing ones merged
+    from lnsurf_cad.scan.reference import _one_point_per_position
+
+    Pc = np.array([[0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0.0]])
+    Nc = np.array([[0, 0, 1], [0, 0, -1], [0, 0.1, 1], [0, -0.1, 1], [0, 0, 1.0]])
+    Nc /= np.linalg.norm(Nc, axis=1, keepdims=True)
+    Pm, Nm = _one_point_per_position(Pc, Nc)
+    assert Pm.tolist() == [[1, 0, 0], [2, 0, 0]]
+    assert np.allclose(Nm, [[0, 0, 1], [0, 0, 1]])
+
+
 def test_noisy_ellipsoid_within_tolerance():
     """A scan of 5,120 triangles with noise 1e-4 × size, moved by a similarity: within
     tol = 1e-3 × size both ways, at least 10× fewer elements, regular, G¹, and within

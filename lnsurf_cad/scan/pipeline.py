@@ -177,7 +177,7 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
     cap = int(min(max_triangles or n_in, n_in))
     target = int(min(cap, max(start or n_in // FIRST_REDUCTION, MIN_TRIANGLES)))
     V, F = _decimate(run.scan, run.creases, target)
-    X0, N0 = _place(run, V)
+    X0, N0 = _place(run, V, _mesh_normals(V, F))
     mesh_k = (X0, F, N0, None)  # points, faces, normals, the step that made them
     for k in range(max_rounds):
         report(f"round {k + 1}: {len(mesh_k[1])} triangles",
@@ -199,6 +199,16 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
                           to_scan=dev.to_scan, rounds=tuple(run.rounds),
                           seconds=time.perf_counter() - t0, notes=tuple(run.scan.notes),
                           faceting=run.faceting, undone_splits=run.undone)
+
+
+def _mesh_normals(V, F) -> np.ndarray:
+    """Angle-weighted vertex normals of the mesh being placed: at thin parts (an ear's two
+    sides within one fit) they say which sheet of the scan a vertex belongs to; the
+    nearest scan vertex may be on the other (on ``bunny_ipc.ply`` 15 of 832 decimated
+    faces stood more than 90° from the reference normal at a corner)."""
+    from ..mesh.normals import angle_weighted_normals
+
+    return angle_weighted_normals(V, F)
 
 
 def _src(mesh) -> str:
@@ -314,7 +324,7 @@ def _refine(run: _Run, surface, marked):
         return None
     new, F = bisect_longest_edges(V, surface.faces, marked, lambda e: _split_points(
         run, surface, V, e))
-    Xn, Nn = _place(run, new)
+    Xn, Nn = _place(run, new, _mesh_normals(np.concatenate([V, new]), F)[len(V):])
     return (np.concatenate([V, Xn]), F, np.concatenate([surface.normals, Nn]),
             _Step(surface, marked, new))
 
@@ -369,7 +379,7 @@ def _inserted_on_reference(run: _Run, surface, X) -> np.ndarray:
         new = np.flatnonzero(d > 1e-12 * run.size)
         if len(new):
             far = new[run.triangles.distance(V[new]) > 0.25 * run.tol]
-            V[far] = _place(run, V[far])[0]
+            V[far] = _place(run, V[far], np.asarray(surface.normals, float)[far])[0]
     return V
 
 
@@ -397,25 +407,26 @@ def _is_crease(run: _Run, X) -> np.ndarray:
     return out
 
 
-def _place(run: _Run, points):
+def _place(run: _Run, points, sheet=None):
     """Points onto the reference (:func:`_on_reference`), except the scan's crease
-    vertices, which stay where they are (the reference rounds the crease)."""
-    X, N = _on_reference(run, points)
+    vertices, which stay where they are (the reference rounds the crease).  ``sheet``:
+    normals of the mesh being placed, which choose the scan's sheet at thin parts."""
+    X, N = _on_reference(run, points, sheet)
     keep = _is_crease(run, points)
     X[keep] = np.asarray(points, float)[keep]
     return X, N
 
 
-def _on_reference(run: _Run, points):
+def _on_reference(run: _Run, points, sheet=None):
     """Points moved onto the reference, with its normals (fitted over
     NORMAL_NEIGHBOURS scan vertices); where the reference is more
     than tol / 4 from the scan (a feature its quadrics smooth away) the point goes to
     the nearest point of the scan instead (the normal stays the reference's)."""
-    X, _ = run.reference.project(points)
+    X, _ = run.reference.project(points, sheet=sheet)
     # the normals from a wider fit: the noise of a fit's slope falls with its radius, and
     # the elements span about ten scan spacings (measured on a noisy 327k scan: exact
     # share 20 % with 12 neighbours, 73 % with 48)
-    _, N = run.reference.project(X, neighbours=NORMAL_NEIGHBOURS)
+    _, N = run.reference.project(X, neighbours=NORMAL_NEIGHBOURS, sheet=sheet)
     d, tri = run.triangles.closest(X)
     far = d > 0.25 * run.tol
     if far.any():

@@ -58,25 +58,27 @@ class SmoothReference:
         F = np.asarray(faces, dtype=np.int64)
         used = np.unique(F)
         N = angle_weighted_normals(V, F) if normals is None else np.asarray(normals, float)
-        return cls(points=V[used], normals=N[used], tree=cKDTree(V[used]),
-                   neighbours=int(min(neighbours, len(used))))
+        P, N = _one_point_per_position(V[used], N[used])
+        return cls(points=P, normals=N, tree=cKDTree(P), neighbours=int(min(neighbours, len(P))))
 
-    def project(self, X, chunk: int = 20000, neighbours: int | None = None, hint=None
-                ) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, X, chunk: int = 20000, neighbours: int | None = None, hint=None,
+                sheet=None) -> tuple[np.ndarray, np.ndarray]:
         """Points X (M, 3) moved onto the reference, and the reference normals there
         (fits over ``neighbours`` scan vertices, default :attr:`neighbours`).  With
         ``hint`` (M, 3) unit normals, a fit uses only the scan vertices whose normals are
-        within SIDE_ANGLE of its hint: one side of a crease."""
+        within SIDE_ANGLE of its hint: one side of a crease.  ``sheet`` (M, 3) unit
+        normals choose the sheet at thin parts (default: the nearest scan vertex's)."""
         X = np.asarray(X, dtype=float)
         k = int(min(neighbours or self.neighbours, len(self.points)))
         chunk = max(1, chunk * self.neighbours // k)
         out, nrm = np.empty_like(X), np.empty_like(X)
         for s in range(0, len(X), chunk):
             h = None if hint is None else np.asarray(hint, float)[s:s + chunk]
-            out[s:s + chunk], nrm[s:s + chunk] = self._project(X[s:s + chunk], k, h)
+            sh = None if sheet is None else np.asarray(sheet, float)[s:s + chunk]
+            out[s:s + chunk], nrm[s:s + chunk] = self._project(X[s:s + chunk], k, h, sh)
         return out, nrm
 
-    def _project(self, X, k, hint=None):
+    def _project(self, X, k, hint=None, sheet=None):
         for _ in range(STEPS):
             d, idx = self.tree.query(X, k)
             d, idx = d.reshape(len(X), k), idx.reshape(len(X), k)
@@ -85,12 +87,15 @@ class SmoothReference:
             # only the sheet of the nearest vertex: at thin parts (ears, fins) the nearest
             # points include the other side, whose normals point the other way
             Ni = self.normals[idx]
+            own = Ni[:, 0] if sheet is None else sheet
+            same = np.einsum("pkd,pd->pk", Ni, own) > SAME_SHEET
+            same = np.where(same.any(axis=1, keepdims=True), same,
+                            np.einsum("pkd,pd->pk", Ni, Ni[:, 0]) > SAME_SHEET)
             if hint is None:
-                w = w * (np.einsum("pkd,pd->pk", Ni, Ni[:, 0]) > SAME_SHEET)
+                w = w * same
             else:  # one side of a crease (no scan vertex on it: the plain fit)
                 side = np.einsum("pkd,pd->pk", Ni, hint) > np.cos(np.radians(SIDE_ANGLE))
-                w = np.where(side.any(axis=1, keepdims=True), w * side,
-                             w * (np.einsum("pkd,pd->pk", Ni, Ni[:, 0]) > SAME_SHEET))
+                w = np.where(side.any(axis=1, keepdims=True), w * side, w * same)
             n = np.einsum("pk,pkd->pd", w, Ni)
             n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
             helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
@@ -110,3 +115,23 @@ class SmoothReference:
             X = X + (c[:, 5] * h[:, 0])[:, None] * n
         normal = n - c[:, 3:4] * e1 - c[:, 4:5] * e2
         return X, normal / np.linalg.norm(normal, axis=1, keepdims=True)
+
+
+def _one_point_per_position(P, N):
+    """Scan vertices at one position (the sheets of a split non-manifold vertex) become
+    one point with their mean normal; where their normals point apart (more than 90°: two
+    sheets folded onto each other, as at ``bunny.ply``'s holes, 121 of its 199 such
+    positions) the position is left out, since the nearest point decides which sheet a
+    fit follows (:data:`SAME_SHEET`) and either copy could be the nearest."""
+    _, first, inv, count = np.unique(P, axis=0, return_index=True, return_inverse=True,
+                                     return_counts=True)
+    inv = inv.reshape(-1)
+    if (count == 1).all():
+        return P, N
+    mean = np.zeros((len(count), 3))
+    np.add.at(mean, inv, N)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+    agree = np.ones(len(count), bool)
+    np.logical_and.at(agree, inv, np.einsum("pd,pd->p", N, mean[inv]) > np.cos(np.pi / 4))
+    keep = agree & (np.linalg.norm(mean, axis=1) > 0)
+    return P[first[keep]], mean[keep]
