@@ -343,3 +343,22 @@ def test_scan_with_creases_and_planes():
         rst, _ = triangle_grid(6)
         X = tri_eval(surf.patches.reshape(-1, 15, 3), rst, 4).reshape(-1, 3)
         assert truth(X).max() <= tol
+
+
+def test_too_coarse_a_first_decimation_starts_again_finer():
+    """bunny.ply (16,211 triangles, thin ears, holes): its decimations to 162, 324 and 648
+    triangles fold in every round; the conversion starts again from twice the triangles
+    each time instead of giving up, and 1,296 give a regular surface (written, and
+    reported as not within the tolerance: the scan is coarser than 1e-3 x size there)."""
+    from lnsurf_cad import read_mesh
+    from lnsurf_cad.ln.surface import BAD_STATUS
+
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                       "samples", "real", "bunny.ply")
+    mesh = read_mesh(src, normal_tol=0.0)
+    res = convert_mesh(mesh, 1e-3 * mesh.bbox_diagonal(), max_rounds=2)
+    assert sum("started again from" in n for n in res.notes) >= 1
+    s = res.surface
+    assert not np.isin(s.status, BAD_STATUS).any()
+    assert res.input_triangles >= 10 * s.n_elements * 0.95
+    assert res.rounds[0].not_regular and not res.rounds[-1].not_regular

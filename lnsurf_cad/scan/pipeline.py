@@ -65,6 +65,12 @@ NORMAL_NEIGHBOURS = 48
 FOLD_ROUNDS = 4
 #: regular rounds in a row that do not bring the worst deviation down by 1 % end it
 STALE_ROUNDS = 3
+#: when no round of a decimation is regular, decimate to twice the triangles and start
+#: again, this many times at most (bunny.ply: 162 and 648 triangles fold in every round,
+#: 1,296 give a regular surface in the second)
+RESTARTS = 4
+#: ... after this many folded rounds before a regular one (FOLD_ROUNDS when it is the last)
+FOLD_ROUNDS_FIRST = 2
 
 
 @dataclass(frozen=True)
@@ -143,6 +149,8 @@ class _Run:
     placed: dict = field(default_factory=dict)  # id(surface) -> its vertices for refining
     frozen: np.ndarray | None = None  # raw midpoints whose split made elements fold
     undone: int = 0  # splits undone
+    attempt: int = 0  # first round of the current decimation
+    can_restart: bool = False  # a finer decimation may follow this one
 
 
 def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int = 12,
@@ -176,6 +184,34 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
     n_in = len(run.scan.faces)
     cap = int(min(max_triangles or n_in, n_in))
     target = int(min(cap, max(start or n_in // FIRST_REDUCTION, MIN_TRIANGLES)))
+    notes = list(run.scan.notes)
+    for k in range(RESTARTS + 1):
+        run.can_restart = k < RESTARTS and 4 * target <= cap
+        _rounds(run, target, cap, max_rounds, t0, time_limit, report)
+        timed_out = time_limit is not None and time.perf_counter() - t0 > time_limit
+        if run.best is not None or timed_out or not run.can_restart:
+            break
+        notes.append(f"no regular surface from {target} triangles (the decimation is too "
+                     f"coarse for the scan's thin parts): started again from {2 * target}")
+        target *= 2
+    if run.best is None:
+        raise ConstructionError(f"{_src(mesh)}no regular LN surface in {len(run.rounds)} "
+                                f"round(s): {run.rounds[-1].failure}")
+    surface, dmesh, dev = run.best
+    report("done", 1.0)
+    return ScanConversion(surface=surface, mesh=dmesh, input_vertices=len(run.scan.vertices),
+                          input_triangles=n_in, tol=float(tol), to_surface=dev.to_surface,
+                          to_scan=dev.to_scan, rounds=tuple(run.rounds),
+                          seconds=time.perf_counter() - t0, notes=tuple(notes),
+                          faceting=run.faceting, undone_splits=run.undone)
+
+
+def _rounds(run: _Run, target: int, cap: int, max_rounds: int, t0: float, time_limit,
+            report) -> None:
+    """Stages 3-6 from one decimation: rounds of build, measure, refine (``run.rounds``,
+    ``run.best``)."""
+    run.attempt = len(run.rounds)
+    run.frozen = None
     V, F = _decimate(run.scan, run.creases, target)
     X0, N0 = _place(run, V, _mesh_normals(V, F))
     mesh_k = (X0, F, N0, None)  # points, faces, normals, the step that made them
@@ -189,16 +225,6 @@ def convert_mesh(mesh, tol: float, *, start: int | None = None, max_rounds: int 
         mesh_k = _next_mesh(run, r, marked, surface, mesh_k[3], cap)
         if mesh_k is None:
             break
-    if run.best is None:
-        raise ConstructionError(f"{_src(mesh)}no regular LN surface in {len(run.rounds)} "
-                                f"round(s): {run.rounds[-1].failure}")
-    surface, dmesh, dev = run.best
-    report("done", 1.0)
-    return ScanConversion(surface=surface, mesh=dmesh, input_vertices=len(run.scan.vertices),
-                          input_triangles=n_in, tol=float(tol), to_surface=dev.to_surface,
-                          to_scan=dev.to_scan, rounds=tuple(run.rounds),
-                          seconds=time.perf_counter() - t0, notes=tuple(run.scan.notes),
-                          faceting=run.faceting, undone_splits=run.undone)
 
 
 def _mesh_normals(V, F) -> np.ndarray:
@@ -283,17 +309,19 @@ def _next_mesh(run: _Run, r: Round, marked, surface, step, cap: int):
     round: refine around the folds, FOLD_ROUNDS times at most.  Stop when nothing is
     marked, at ``cap`` triangles, or after STALE_ROUNDS regular rounds without a closer
     surface."""
+    rounds = run.rounds[run.attempt:]  # (of this decimation)
     if r.not_regular:
-        in_a_row = next((i for i, q in enumerate(reversed(run.rounds)) if not q.not_regular),
-                        len(run.rounds))
+        in_a_row = next((i for i, q in enumerate(reversed(rounds)) if not q.not_regular),
+                        len(rounds))
         if step is not None and in_a_row < FOLD_ROUNDS:
             bad = np.flatnonzero(np.isin(surface.status, BAD_STATUS))
             return _undo_folding_splits(run, surface, bad, step)
-        if step is not None or sum(1 for q in run.rounds if q.not_regular) >= FOLD_ROUNDS:
+        give_up = FOLD_ROUNDS_FIRST if run.can_restart else FOLD_ROUNDS
+        if step is not None or sum(1 for q in rounds if q.not_regular) >= give_up:
             return None
         nxt = _refine(run, surface, marked)
         return None if nxt is None else nxt[:3] + (None,)  # nothing regular to go back to
-    regular = [q for q in run.rounds if not q.not_regular]
+    regular = [q for q in rounds if not q.not_regular]
     worst = [max(q.to_surface, q.to_scan) for q in regular]
     recent, before = worst[-STALE_ROUNDS:], worst[:-STALE_ROUNDS]
     if before and min(recent) >= 0.99 * min(before):
