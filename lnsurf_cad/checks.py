@@ -66,8 +66,9 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
     # an element of a planar region is written as part of one trimmed plane face (its
     # normal is the plane's, exactly); its patches are not output geometry (a flat facet
     # bounded by crease curves may have a reflex corner that no triangular patch spans)
-    patch_geometry = np.repeat(np.asarray(surface.region) < 0, 3)
-    nang = _angle(n[patch_geometry, 0], cn[patch_geometry]).max(initial=0.0)
+    patch_geometry = np.asarray(surface.region) < 0
+    at = np.repeat(patch_geometry, 3)
+    nang = _angle(n[at, 0], cn[at]).max(initial=0.0)
 
     u = (np.arange(samples_per_edge) + 0.5) / samples_per_edge
     g1, gap = 0.0, 0.0
@@ -92,7 +93,7 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
         if smooth.any():
             g1 = max(g1, _angle(sides[0][1][smooth], sides[1][1][smooth]).max())
     # inner edges: r = 0 of sub-patch l against s = 0 of sub-patch l+1
-    Pe = P[np.asarray(surface.region) < 0]  # (planar regions: one plane face each)
+    Pe = P[patch_geometry]  # (planar regions: one plane face each)
     for l in range(3):
         a = np.broadcast_to(np.stack([0 * u, 1 - u, u], axis=-1), (len(Pe), len(u), 3))
         b = np.broadcast_to(np.stack([1 - u, 0 * u, u], axis=-1), (len(Pe), len(u), 3))
@@ -103,7 +104,7 @@ def measure_ln(surface, samples_per_edge: int = 9) -> Exactness:
     # LN property inside: derivative normal parallel to the linear field
     rng = np.random.default_rng(0)
     rs = rng.dirichlet(np.ones(3), size=16)
-    ex = np.asarray(surface.exact, bool) & (np.asarray(surface.region) < 0)
+    ex = np.asarray(surface.exact, bool) & patch_geometry
     ln = 0.0
     if ex.any():  # only LN elements have a linear normal field
         x1x2 = surface.surface_normal(rs)[ex]

@@ -29,11 +29,14 @@ elements that are not LN stay folded or failed, as in the paper's scheme.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import ConstructionError, name_places
+from ..mesh.normals import angle_weighted_sums, face_unit_normals
 from ..mesh.slivers import SLIVER_ANGLE, sliver_flips
+from ..mesh.vectors import _unit
 from . import edges as ek
 from .bisect import bisect_elements, split_ears
 from .corner_symmetry import symmetric_cubics
@@ -171,14 +174,11 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     stale = 0
     last = SPLIT_ROUNDS + (mesh.normal_estimate is not None)  # (+ the normals-back round)
     for split_round in range(last + 1):
-        st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
-        region, regions, rejected = (_planar_regions(st) if fallback else
-                                     (np.full(len(st.faces), -1), [], 0))
-        bad = np.nonzero(np.isin(out.status, BAD_STATUS) & (region < 0))[0]
-        improved = best is None or len(bad) < best[0]
+        cur = _build_round(mesh, fallback, repair, report, inserted, reverted)
+        st, bad = cur.st, cur.bad()
+        improved = best is None or cur.n_bad < best.n_bad
         if improved:
-            best = (len(bad), mesh, st, out, exact, counts, fb, region, regions, rejected,
-                    inserted, reverted)
+            best = cur
         stale = 0 if improved else stale + 1
         if not fallback or len(bad) == 0 or split_round == last or stale >= 2:
             break  # done, or inserting vertices stopped helping (two rounds)
@@ -292,6 +292,38 @@ def _build_once(mesh, fallback: bool, repair: bool, report):
     return st, out, exact, counts, fb
 
 
+class _Round(NamedTuple):
+    """One build of every element and its planar regions (:func:`_build_round`)."""
+
+    n_bad: int  # elements folded or failed outside planar regions
+    mesh: object
+    st: _State
+    out: _Elements
+    exact: np.ndarray
+    counts: dict
+    fb: dict
+    region: np.ndarray
+    regions: list
+    rejected: int
+    inserted: int  # vertices inserted before this build
+    reverted: int  # normals set back to their estimate before this build
+
+    def bad(self) -> np.ndarray:
+        """The elements folded or failed outside planar regions."""
+        return np.nonzero(np.isin(self.out.status, BAD_STATUS) & (self.region < 0))[0]
+
+
+def _build_round(mesh, fallback: bool, repair: bool, report, inserted: int,
+                 reverted: int) -> _Round:
+    """:func:`_build_once` and the planar regions of that build."""
+    st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
+    region, regions, rejected = (_planar_regions(st) if fallback else
+                                 (np.full(len(st.faces), -1), [], 0))
+    n_bad = int(np.count_nonzero(np.isin(out.status, BAD_STATUS) & (region < 0)))
+    return _Round(n_bad, mesh, st, out, exact, counts, fb, region, regions, rejected,
+                  inserted, reverted)
+
+
 def _planar_regions(st: _State):
     """Planar regions of the current build (:mod:`.planar`)."""
     return find_regions(st.V, st.faces, st.cn, st.face_edges, st.forward, st.edges, st.ef,
@@ -315,41 +347,33 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
         (the round kept, {"estimated": corners, "facets": elements, "angle": degrees}).
     """
     done = {"estimated": 0, "facets": 0, "angle": 0.0}
-    if not fallback or best[0] == 0:
+    if not fallback or best.n_bad == 0:
         return best, done
     kept = (best, dict(done))
-
-    def rebuild(mesh):
-        st, out, exact, counts, fb = _build_once(mesh, fallback, repair, report)
-        region, regions, rejected = _planar_regions(st)
-        n_bad = int(np.count_nonzero(np.isin(out.status, BAD_STATUS) & (region < 0)))
-        return n_bad, mesh, st, out, exact, counts, fb, region, regions, rejected
-
     cur = best
     if first is not None:
         mesh0, st0, bad0 = first
-        n0 = len(st0.V)
-        still = best[2].faces[np.isin(best[3].status, BAD_STATUS) & (best[7] < 0)].ravel()
-        at = np.union1d(st0.faces[bad0].ravel(), still[still < n0])
+        still = best.st.faces[best.bad()].ravel()
+        at = np.union1d(st0.faces[bad0].ravel(), still[still < len(st0.V)])
         report("last resort: normals from the faces", 0.85)
         mesh, n, turned = _face_estimates(mesh0, st0, at)
-        cur = rebuild(mesh) + (0, best[11])  # (no inserted vertices in this round)
-        if cur[0] < best[0]:
+        # (no vertices inserted in this round)
+        cur = _build_round(mesh, fallback, repair, report, 0, best.reverted)
+        if cur.n_bad < best.n_bad:
             done.update(estimated=n, angle=turned)
             kept = (cur, dict(done))
         else:  # the facets go on from the insertions
             cur = best
     for k in range(FACET_ROUNDS):
-        if cur[0] == 0:
+        if cur.n_bad == 0:
             break
-        _n, mesh, st, out, *_rest = cur
-        bad = np.nonzero(np.isin(out.status, BAD_STATUS) & (cur[7] < 0))[0]
+        bad = cur.bad()
         report(f"last resort: flat facets ({k + 1})", 0.85)
-        mesh, turned = _flat_facets(mesh, st, bad)
+        mesh, turned = _flat_facets(cur.mesh, cur.st, bad)
         done["facets"] += len(bad)
         done["angle"] = max(done["angle"], turned)
-        cur = rebuild(mesh) + cur[10:]
-        if cur[0] < kept[0][0]:
+        cur = _build_round(mesh, fallback, repair, report, cur.inserted, cur.reverted)
+        if cur.n_bad < kept[0].n_bad:
             kept = (cur, dict(done))
     return kept
 
@@ -360,17 +384,8 @@ def _face_estimates(mesh, st, vertices: np.ndarray):
     largest change in degrees."""
     from dataclasses import replace
 
-    V, F = st.V, st.faces
-    p = V[F]
-    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-    acc = np.zeros((int(st.wedge.max()) + 1, 3))
-    for k in range(3):
-        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
-        ang = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
-        np.add.at(acc, st.wedge[:, k], fn * ang[:, None])
-    est = acc / np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-300)
-    at = np.isin(F, vertices)
+    est = _unit(angle_weighted_sums(st.V, st.faces, st.wedge, int(st.wedge.max()) + 1))
+    at = np.isin(st.faces, vertices)
     cn = mesh.face_corner_normals().copy()
     new = est[st.wedge]
     cos = np.einsum("fkd,fkd->fk", cn, new)
@@ -392,9 +407,7 @@ def _flat_facets(mesh, st, bad: np.ndarray):
     the element a planar one, exact.  The neighbours keep their normals."""
     from dataclasses import replace
 
-    p = st.V[st.faces[bad]]
-    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    fn = face_unit_normals(st.V, st.faces[bad])
     cn = mesh.face_corner_normals().copy()
     old = cn[bad]
     cos = np.einsum("kcd,kd->kc", old, fn)

@@ -20,26 +20,48 @@ from .vectors import _cross, _norm, _unit
 NOTE_ESTIMATED = "normals estimated from faces (angle-weighted, refined by a local quadric fit)"
 
 
-def angle_weighted_normals(vertices, faces) -> np.ndarray:
-    """Angle-weighted vertex normals (V, 3): each face's unit normal weighted by its angle
-    at the vertex.  Vertices without faces (or whose faces cancel) get a zero vector."""
+def face_unit_normals(vertices, faces) -> np.ndarray:
+    """(F, 3) unit normals of the faces, oriented by their corner order (zero for faces
+    without area)."""
+    p = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]
+    return _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+
+
+def angle_weighted_sums(vertices, faces, groups=None, n_groups: int | None = None
+                        ) -> np.ndarray:
+    """(G, 3) sums, over the face corners of each group, of the corner's angle times its
+    face's unit normal (not normalised).
+
+    Args:
+        vertices, faces: the triangle mesh.
+        groups: (F, 3) group of every corner (default: its vertex; the wedges of a mesh
+            with creases give one normal per smooth side).
+        n_groups: number of groups (default: the number of vertices).
+    """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    V = len(v)
+    g = f if groups is None else np.asarray(groups, dtype=np.int64)
+    G = len(v) if n_groups is None else int(n_groups)
+    acc = np.zeros((G, 3))
     if len(f) == 0:
-        return np.zeros((V, 3))
+        return acc
     p = v[f]  # (F, 3, 3)
     with np.errstate(invalid="ignore", divide="ignore"):
         fn = _unit(_cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
-        acc = np.zeros((V, 3))
         for k in range(3):
             a = p[:, (k + 1) % 3] - p[:, k]
             b = p[:, (k + 2) % 3] - p[:, k]
             ang = np.arctan2(_norm(_cross(a, b)), np.einsum("ij,ij->i", a, b))
             w = fn * ang[:, None]
             for c in range(3):
-                acc[:, c] += np.bincount(f[:, k], weights=w[:, c], minlength=V)
-    return _unit(acc)
+                acc[:, c] += np.bincount(g[:, k], weights=w[:, c], minlength=G)
+    return acc
+
+
+def angle_weighted_normals(vertices, faces) -> np.ndarray:
+    """Angle-weighted vertex normals (V, 3): each face's unit normal weighted by its angle
+    at the vertex.  Vertices without faces (or whose faces cancel) get a zero vector."""
+    return _unit(angle_weighted_sums(vertices, faces))
 
 
 def _rings(n_vertices: int, faces: np.ndarray):

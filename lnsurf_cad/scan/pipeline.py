@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import ConstructionError, InputError
 from ..ln.surface import BAD_STATUS
+from ..mesh.normals import angle_weighted_normals
 from ..preview.scene import triangle_grid
 from .distance import TriangleSet, closest_on_triangles
 from .facets import CurvedScan
@@ -213,7 +214,7 @@ def _rounds(run: _Run, target: int, cap: int, max_rounds: int, t0: float, time_l
     run.attempt = len(run.rounds)
     run.frozen = None
     V, F = _decimate(run.scan, run.creases, target)
-    X0, N0 = _place(run, V, _mesh_normals(V, F))
+    X0, N0 = _place(run, V, angle_weighted_normals(V, F))
     mesh_k = (X0, F, N0, None)  # points, faces, normals, the step that made them
     for k in range(max_rounds):
         report(f"round {k + 1}: {len(mesh_k[1])} triangles",
@@ -225,16 +226,6 @@ def _rounds(run: _Run, target: int, cap: int, max_rounds: int, t0: float, time_l
         mesh_k = _next_mesh(run, r, marked, surface, mesh_k[3], cap)
         if mesh_k is None:
             break
-
-
-def _mesh_normals(V, F) -> np.ndarray:
-    """Angle-weighted vertex normals of the mesh being placed: at thin parts (an ear's two
-    sides within one fit) they say which sheet of the scan a vertex belongs to; the
-    nearest scan vertex may be on the other (on ``bunny_ipc.ply`` 15 of 832 decimated
-    faces stood more than 90° from the reference normal at a corner)."""
-    from ..mesh.normals import angle_weighted_normals
-
-    return angle_weighted_normals(V, F)
 
 
 def _src(mesh) -> str:
@@ -352,7 +343,7 @@ def _refine(run: _Run, surface, marked):
         return None
     new, F = bisect_longest_edges(V, surface.faces, marked, lambda e: _split_points(
         run, surface, V, e))
-    Xn, Nn = _place(run, new, _mesh_normals(np.concatenate([V, new]), F)[len(V):])
+    Xn, Nn = _place(run, new, angle_weighted_normals(np.concatenate([V, new]), F)[len(V):])
     return (np.concatenate([V, Xn]), F, np.concatenate([surface.normals, Nn]),
             _Step(surface, marked, new))
 
@@ -438,7 +429,10 @@ def _is_crease(run: _Run, X) -> np.ndarray:
 def _place(run: _Run, points, sheet=None):
     """Points onto the reference (:func:`_on_reference`), except the scan's crease
     vertices, which stay where they are (the reference rounds the crease).  ``sheet``:
-    normals of the mesh being placed, which choose the scan's sheet at thin parts."""
+    normals of the mesh being placed (angle-weighted), which choose the scan's sheet at
+    thin parts: the nearest scan vertex of a point between an ear's two sides may be on
+    the other (on ``bunny_ipc.ply`` 15 of 832 decimated faces stood more than 90° from
+    the reference normal at a corner)."""
     X, N = _on_reference(run, points, sheet)
     keep = _is_crease(run, points)
     X[keep] = np.asarray(points, float)[keep]

@@ -119,10 +119,11 @@ class SmoothReference:
 
 def _one_point_per_position(P, N):
     """Scan vertices at one position (the sheets of a split non-manifold vertex) become
-    one point with their mean normal; where their normals point apart (more than 90°: two
-    sheets folded onto each other, as at ``bunny.ply``'s holes, 121 of its 199 such
-    positions) the position is left out, since the nearest point decides which sheet a
-    fit follows (:data:`SAME_SHEET`) and either copy could be the nearest."""
+    one point with their mean normal; where a copy's normal is more than 45° from that
+    mean (two copies more than 90° apart: sheets folded onto each other, as at
+    ``bunny.ply``'s holes, 121 of its 199 such positions) the position is left out, since
+    the nearest point decides which sheet a fit follows (:data:`SAME_SHEET`) and either
+    copy could be the nearest."""
     _, first, inv, count = np.unique(P, axis=0, return_index=True, return_inverse=True,
                                      return_counts=True)
     inv = inv.reshape(-1)
