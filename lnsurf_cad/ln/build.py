@@ -45,7 +45,7 @@ from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
 from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
-from .flips import delaunay_flips
+from .flips import CAP_ANGLE, cap_flips, delaunay_flips
 from .planar import find_regions
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
 from .surface import (
@@ -162,12 +162,13 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         ConstructionError: elements that stay folded or have no solution.
     """
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
-    flips = inserted = ears = reverted = 0
+    flips = inserted = ears = reverted = caps = 0
     n_input = len(mesh.vertices)
     slivers = 0
     if fallback:
         mesh, flips = _planar_flips(mesh)
         mesh, slivers = _sliver_flips(mesh)
+        mesh, caps = _cap_flips(mesh)
         if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
             mesh, ears = split_ears(mesh)
     best = first = None
@@ -227,6 +228,10 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if flips:
         notes.insert(0, f"{flips} edge(s) flipped inside planar regions (Delaunay; the "
                         "vertices and the plane are unchanged)")
+    if caps:
+        notes.insert(0, f"{caps} edge(s) flipped to remove caps (triangles with a corner "
+                        f"above {CAP_ANGLE:g}°) where the surface is smooth; the vertices and "
+                        "normals are unchanged")
     if slivers:
         notes.insert(0, f"{slivers} fold-over sliver(s) (faces seen edge-on from all their "
                         f"corner normals, > {SLIVER_ANGLE:g}°) removed by flipping an edge; "
@@ -241,7 +246,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
         info=dict(input_vertices=n_input, inserted_vertices=inserted + ears,
-                  split_ears=ears, flipped_edges=flips, normals_set_back=reverted,
+                  split_ears=ears, flipped_edges=flips, cap_flips=caps, normals_set_back=reverted,
                   flat_facets=last["facets"], last_resort_normals=last["estimated"],
                   last_resort_angle_deg=last["angle"],
                   face_lines=mesh.face_lines,
@@ -442,6 +447,22 @@ def _sliver_flips(mesh):
     carried = () if mesh.normal_estimate is None else (mesh.normal_estimate,)
     faces, cn, carried, n = sliver_flips(np.asarray(mesh.vertices, float), mesh.faces,
                                          mesh.face_corner_normals(), wedge, carried)
+    if n == 0:
+        return mesh, 0
+    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
+                   normal_estimate=carried[0] if carried else None), n
+
+
+def _cap_flips(mesh):
+    """Edge flips that remove caps where the surface is smooth (:func:`.flips.cap_flips`)."""
+    from dataclasses import replace
+
+    from ..mesh import wedges_of
+
+    wedge, _ = wedges_of(mesh)
+    carried = () if mesh.normal_estimate is None else (mesh.normal_estimate,)
+    faces, cn, carried, n = cap_flips(np.asarray(mesh.vertices, float), mesh.faces,
+                                      mesh.face_corner_normals(), wedge, carried)
     if n == 0:
         return mesh, 0
     return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,

@@ -1,4 +1,5 @@
-"""Delaunay edge flips inside planar regions.
+"""Edge flips that keep every vertex and normal: Delaunay flips inside planar regions, and
+the flips that remove caps in smooth regions (:func:`cap_flips`).
 
 Tessellations of CAD parts (OCCT's BRepMesh among them) cover planar faces with slivers:
 triangles with corners of 1° or less that join boundary nodes across the face.  Once
@@ -111,3 +112,103 @@ def delaunay_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.n
         total += len(c)
     return faces, cn, total
 
+
+
+#: a cap: a triangle with an angle above this (degrees), its apex almost on its long edge
+CAP_ANGLE = 150.0
+#: corner normals of the two faces of a flipped edge all within this angle (degrees)
+CAP_SMOOTH_ANGLE = 10.0
+#: the new faces must face their corner normals within this angle (degrees)
+CAP_FACING_ANGLE = 60.0
+
+
+def _min_angles(vertices, faces):
+    """(F,) smallest corner angle of every triangle."""
+    p = vertices[faces]
+    return np.stack([_angle_at(p[:, k], p[:, (k + 1) % 3], p[:, (k + 2) % 3])
+                     for k in range(3)]).min(axis=0)
+
+
+def cap_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.ndarray,
+              wedge: np.ndarray, carried: tuple = ()):
+    """Flip the long edge of caps where the surface is smooth.
+
+    OCCT's BRepMesh leaves caps (a corner of 170-180°, areas down to 1e-5 × the median)
+    around the collapsed corners of CAD faces (``shell1.brep``).  The boundary curves of
+    such a triangle bulge across its apex and every G¹ patch over it folds.  Where the
+    edge is not a crease and the corner normals of both faces are within
+    CAP_SMOOTH_ANGLE, the data say the surface is smooth there, and the other diagonal of
+    the two faces describes it as well: the edge is flipped when the cap's big angle and
+    the one facing it sum to more than 180° (Lawson's criterion, in 3D), the smallest
+    angle of the two faces grows, and both new faces face their corner normals.  Every
+    vertex keeps its position and normals.
+
+    Args:
+        vertices (V, 3); faces (F, 3); corner_normals (F, 3, 3) unit; wedge (F, 3).
+        carried: further (F, 3, ...) per-corner arrays to keep with their corners.
+
+    Returns:
+        (faces, corner normals, carried arrays, number of flips).
+    """
+    from ..mesh import mesh_edges
+
+    faces, cn, wedge = faces.copy(), corner_normals.copy(), wedge.copy()
+    carried = [np.array(c) for c in carried]
+    cap = np.radians(CAP_ANGLE)
+    smooth = np.cos(np.radians(CAP_SMOOTH_ANGLE))
+    facing = np.cos(np.radians(CAP_FACING_ANGLE))
+    total = 0
+    for _ in range(MAX_ROUNDS):
+        edges, face_edges, _forward, _counts = mesh_edges(faces)
+        E = len(edges)
+        order = np.argsort(face_edges.ravel(), kind="stable")
+        cnt = np.bincount(face_edges.ravel(), minlength=E)
+        start = np.cumsum(cnt) - cnt
+        e2 = np.nonzero(cnt == 2)[0]
+        c1, c2 = order[start[e2]], order[start[e2] + 1]
+        f1, k1, f2, k2 = c1 // 3, c1 % 3, c2 // 3, c2 % 3
+        a1, b1 = (k1 + 1) % 3, (k1 + 2) % 3
+        va, vb = faces[f1, a1], faces[f1, b1]
+        ka2 = np.argmax(faces[f2] == va[:, None], axis=1)
+        kb2 = np.argmax(faces[f2] == vb[:, None], axis=1)
+        ok = (wedge[f1, a1] == wedge[f2, ka2]) & (wedge[f1, b1] == wedge[f2, kb2])
+        p, q = faces[f1, k1], faces[f2, k2]
+        P, Q, A, B = vertices[p], vertices[q], vertices[va], vertices[vb]
+        alpha, beta = _angle_at(P, A, B), _angle_at(Q, B, A)
+        ok &= (np.maximum(alpha, beta) > cap) & (alpha + beta > np.pi + 1e-9) & (p != q)
+        ns = np.stack([cn[f1, k1], cn[f1, a1], cn[f1, b1], cn[f2, k2]], axis=1)
+        ok &= np.einsum("eid,ejd->eij", ns, ns).min(axis=(1, 2)) > smooth
+        cand = np.nonzero(ok)[0]
+        if len(cand) == 0:
+            break
+        new = np.stack([np.stack([p, va, q], axis=1), np.stack([q, vb, p], axis=1)], axis=1)[cand]
+        new_cn = np.stack([np.stack([ns[:, 0], ns[:, 1], ns[:, 3]], axis=1),
+                           np.stack([ns[:, 3], ns[:, 2], ns[:, 0]], axis=1)], axis=1)[cand]
+        fn = np.cross(vertices[new[..., 1]] - vertices[new[..., 0]],
+                      vertices[new[..., 2]] - vertices[new[..., 0]])
+        fn /= np.maximum(np.linalg.norm(fn, axis=-1, keepdims=True), 1e-300)
+        faces_ok = (np.einsum("efd,efkd->efk", fn, new_cn).min(axis=(1, 2)) > facing)
+        old_min = np.minimum(_min_angles(vertices, faces[f1[cand]]),
+                             _min_angles(vertices, faces[f2[cand]]))
+        new_min = np.minimum(_min_angles(vertices, new[:, 0]), _min_angles(vertices, new[:, 1]))
+        key = set(map(tuple, np.sort(edges, axis=1).tolist()))
+        fresh = np.array([tuple(x) not in key for x in
+                          np.sort(np.stack([p[cand], q[cand]], axis=1), axis=1).tolist()], bool)
+        cand = cand[faces_ok & (new_min > old_min) & fresh]
+        used = np.zeros(len(faces), dtype=bool)
+        keep = []
+        for c in cand.tolist():
+            if not used[f1[c]] and not used[f2[c]]:
+                used[f1[c]] = used[f2[c]] = True
+                keep.append(c)
+        if not keep:
+            break
+        c = np.array(keep)
+        g1, g2 = f1[c], f2[c]
+        # new faces (p, a, q) and (q, b, p), with the orientation of g1 = (p, a, b)
+        src = [((g1, k1[c]), (g1, a1[c]), (g2, k2[c])), ((g2, k2[c]), (g1, b1[c]), (g1, k1[c]))]
+        for arr in [faces, cn, wedge] + carried:
+            rows = [np.stack([arr[g, k] for g, k in side], axis=1) for side in src]
+            arr[g1], arr[g2] = rows
+        total += len(c)
+    return faces, cn, tuple(carried), total

@@ -642,15 +642,19 @@ def _wedge_normals(st: _Cleaning, fn: np.ndarray) -> np.ndarray:
 FACING_ANGLE = 70.0
 
 
-def _facing_normals(st: _Cleaning, fn: np.ndarray, wn: np.ndarray):
+def _facing_normals(st: _Cleaning, fn: np.ndarray, wn: np.ndarray,
+                    corners_used: np.ndarray | None = None):
     """Turn the estimated wedge normals that are far from one of their faces towards the
     centre of the smallest cone around the faces' normals (a few minimax steps: move a
     little towards the farthest face normal), keeping the estimate where it is fine.
 
     Estimated normals are not data (issue "estimated normals are free parameters"): this
-    only changes those that would make a face corner degenerate."""
+    only changes those that would make a face corner degenerate.  ``corners_used`` (F, 3)
+    bool: the face corners that count (default all)."""
     w = st.wedge.ravel()
     f = np.repeat(np.arange(len(st.faces)), 3)
+    if corners_used is not None:
+        w, f = w[corners_used.ravel()], f[corners_used.ravel()]
     lim = np.cos(np.radians(FACING_ANGLE))
     dots = np.einsum("cd,cd->c", wn[w], fn[f])
     worst = np.full(st.n_wedges, np.inf)
@@ -679,9 +683,17 @@ def _facing_normals(st: _Cleaning, fn: np.ndarray, wn: np.ndarray):
     return wn, int(better.sum())
 
 
+#: a given normal this far (degrees) from the angle-weighted normal of its side's faces sees
+#: them edge-on: OCCT gives the derivative direction, perpendicular to the surface, at the
+#: collapsed corners of CAD faces (``shell1.brep``: 22 faces in one plane around a vertex,
+#: all 86-90° from its normal); such normals are 89.9-90° from the faces' mean.
+EDGE_ON_ANGLE = 85.0
+
+
 def _reversed_given_normals(st: _Cleaning) -> None:
-    """Given normals more than 90° from one of the faces of their side are replaced by an
-    estimate from those faces (reported).
+    """Given normals more than 90° from one of the faces of their side, or more than
+    EDGE_ON_ANGLE from the faces' angle-weighted normal, are replaced by an estimate from
+    those faces (reported).
 
     The edge curves leave a vertex in its tangent plane along the chords projected onto
     it; for a face more than 90° from the normal the projection reverses the face's
@@ -692,21 +704,32 @@ def _reversed_given_normals(st: _Cleaning) -> None:
     faces = st.faces
     fn = _face_normals(st)
     dots = np.einsum("fkd,fd->fk", st.corner_normals, fn)
+    wn = _per_wedge(st)
+    # a fold-over sliver (reversed against its neighbours, as BRepMesh leaves them at the
+    # collapsed corners of CAD faces) is the anomaly, not the normals: it judges none
+    from .slivers import fold_over_faces
+
+    judged = ~fold_over_faces(st.vertices, faces)
+    mean = _angle_weighted_sum(st, fn * judged[:, None])
+    mean = _unit(np.where(_norm(mean)[:, None] > 0, mean, _angle_weighted_sum(st, fn)))
+    judge = np.broadcast_to(judged[:, None], dots.shape)
     worst = np.full(st.n_wedges, np.inf)
-    np.minimum.at(worst, st.wedge.ravel(), dots.ravel())
-    bad = worst < 0
+    np.minimum.at(worst, st.wedge[judge], dots[judge])
+    edge_on = np.einsum("wd,wd->w", wn, mean) < np.cos(np.radians(EDGE_ON_ANGLE))
+    bad = (worst < 0) | edge_on
     if not bad.any():
         return
-    wn = _per_wedge(st)
-    wn[bad] = _unit(_angle_weighted_sum(st, fn)[bad])
-    wn, _ = _facing_normals(st, fn, wn)
+    wn[bad] = mean[bad]
+    wn, _ = _facing_normals(st, fn, wn, judge)
     at = bad[st.wedge]
     st.corner_normals = np.where(at[..., None], wn[st.wedge], st.corner_normals)
     f, k = (int(x) for x in np.argwhere(at)[0])
     v = int(faces[f, k])
     st.notes.append(
         f"{_count(int(bad.sum()), 'given normal')} more than 90° from one of the faces around them "
-        f"(first at {st.where_vertex(v, normal=True)}; singular points of a CAD surface?) "
+        + (f"or edge-on to them (more than {EDGE_ON_ANGLE:g}° from their mean) "
+           if (edge_on & (worst >= 0)).any() else "")
+        + f"(first at {st.where_vertex(v, normal=True)}; singular points of a CAD surface?) "
         "replaced by estimates from the faces: the surface does not take those normals")
 
 
