@@ -46,6 +46,7 @@ from .elements import element_fixed as _element_fixed  # noqa: F401 - used by te
 from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
 from .flips import CAP_ANGLE, cap_flips, delaunay_flips
+from .retriangulate import retriangulate_knots
 from .planar import find_regions
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
 from .surface import (
@@ -65,7 +66,7 @@ from .surface import (
 PARABOLIC_DET = 1e-6  # |det(m0, m1, m2)| of unit normals below this: (nearly) parabolic
 DEMOTION_ROUNDS = 6  # rounds of turning LN neighbours of folded fallback elements
 PLANAR_TOL = 1e-12  # relative out-of-plane distance of a planar fallback element
-SPLIT_ROUNDS = 4  # rounds of bisecting the elements that stay folded
+SPLIT_ROUNDS = 8  # rounds of bisecting the elements that stay folded (while they help)
 FACET_ROUNDS = 2  # rounds of making the elements that still fold flat facets
 FACET_KEEP_ANGLE = 1.0  # a corner normal this close (degrees) to the face's is kept
 LN_GOOD = (REGULAR, REPAIRED_CENTRE, REPAIRED_LENGTHS)
@@ -163,11 +164,13 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     """
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
     flips = inserted = ears = reverted = caps = 0
+    knots = (0, 0)
     n_input = len(mesh.vertices)
     slivers = 0
     if fallback:
         mesh, flips = _planar_flips(mesh)
         mesh, slivers = _sliver_flips(mesh)
+        mesh, knots = _retriangulate_knots(mesh)
         mesh, caps = _cap_flips(mesh)
         if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
             mesh, ears = split_ears(mesh)
@@ -228,6 +231,10 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if flips:
         notes.insert(0, f"{flips} edge(s) flipped inside planar regions (Delaunay; the "
                         "vertices and the plane are unchanged)")
+    if knots[0]:
+        notes.insert(0, f"{knots[0]} knot(s) of folded faces and caps ({knots[1]} faces with "
+                        "the ones around them) triangulated again where the surface is smooth; "
+                        "the vertices and normals are unchanged")
     if caps:
         notes.insert(0, f"{caps} edge(s) flipped to remove caps (triangles with a corner "
                         f"above {CAP_ANGLE:g}°) where the surface is smooth; the vertices and "
@@ -246,7 +253,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
         info=dict(input_vertices=n_input, inserted_vertices=inserted + ears,
-                  split_ears=ears, flipped_edges=flips, cap_flips=caps, normals_set_back=reverted,
+                  split_ears=ears, flipped_edges=flips, cap_flips=caps,
+                  knots_retriangulated=knots[0], normals_set_back=reverted,
                   flat_facets=last["facets"], last_resort_normals=last["estimated"],
                   last_resort_angle_deg=last["angle"],
                   face_lines=mesh.face_lines,
@@ -365,6 +373,7 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
         # (no vertices inserted in this round)
         cur = _build_round(mesh, fallback, repair, report, 0, best.reverted)
         if cur.n_bad < best.n_bad:
+            cur = _bisection_rounds(cur, fallback, repair, report)
             done.update(estimated=n, angle=turned)
             kept = (cur, dict(done))
         else:  # the facets go on from the insertions
@@ -381,6 +390,23 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
         if cur.n_bad < kept[0].n_bad:
             kept = (cur, dict(done))
     return kept
+
+
+def _bisection_rounds(cur: _Round, fallback: bool, repair: bool, report) -> _Round:
+    """Longest-edge bisection of the elements that fold (:mod:`.bisect`), round after
+    round while it helps (SPLIT_ROUNDS at most, stopping after two rounds without
+    gain); the round with the fewest folds."""
+    best, stale = cur, 0
+    for k in range(SPLIT_ROUNDS):
+        if cur.n_bad == 0 or stale >= 2:
+            break
+        report(f"last resort: inserting vertices ({k + 1})", 0.85)
+        mesh, n = bisect_elements(cur.mesh, cur.st, cur.bad())
+        if n == 0:
+            break
+        cur = _build_round(mesh, fallback, repair, report, cur.inserted + n, cur.reverted)
+        best, stale = (cur, 0) if cur.n_bad < best.n_bad else (best, stale + 1)
+    return best
 
 
 def _face_estimates(mesh, st, vertices: np.ndarray):
@@ -451,6 +477,24 @@ def _sliver_flips(mesh):
         return mesh, 0
     return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
                    normal_estimate=carried[0] if carried else None), n
+
+
+def _retriangulate_knots(mesh):
+    """Knots of folded faces and caps triangulated again where the surface is smooth
+    (:mod:`.retriangulate`); (mesh, (knots, faces replaced))."""
+    from dataclasses import replace
+
+    from ..mesh import wedges_of
+
+    wedge, _ = wedges_of(mesh)
+    carried = () if mesh.normal_estimate is None else (mesh.normal_estimate,)
+    faces, cn, carried, n, replaced = retriangulate_knots(
+        np.asarray(mesh.vertices, float), mesh.faces, mesh.face_corner_normals(), wedge,
+        carried)
+    if n == 0:
+        return mesh, (0, 0)
+    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
+                   normal_estimate=carried[0] if carried else None), (n, replaced)
 
 
 def _cap_flips(mesh):

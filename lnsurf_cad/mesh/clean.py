@@ -152,7 +152,7 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
     _orient(st, estimated=mesh.normals_estimated)
     if mesh.normals_estimated:
         _flip_fold_overs(st)
-        _drop_boundary_flaps(st)
+    _drop_boundary_flaps(st)
     _creases(st, estimated=mesh.normals_estimated, crease_angle=crease_angle,
              smooth_angle=smooth_angle)
     if not mesh.normals_estimated:
@@ -432,12 +432,22 @@ def _flip_fold_overs(st: _Cleaning) -> None:
 
 
 def _drop_boundary_flaps(st: _Cleaning) -> None:
-    """Meshes without normals: remove the fold-over faces on the boundary that no edge
-    flip removes (:func:`.slivers.boundary_flaps`); their vertices are kept where other
-    faces use them (the others are reported as unused)."""
+    """Remove the fold-over faces on the boundary that no edge flip removes
+    (:func:`.slivers.boundary_flaps`); their vertices are kept where other faces use them
+    (the others are reported as unused).  With given normals only faces that at least two
+    of their own corner normals face away from (more than 90°) are flaps: BRepMesh leaves
+    such faces at the collapsed corners of CAD faces (``shell1.brep``), while a face on a
+    sharp crease agrees with its normals."""
     from .slivers import boundary_flaps
 
-    drop = boundary_flaps(st.vertices, st.faces)
+    candidates = None
+    if st.corner_normals is not None:
+        fn = _face_normals(st)
+        away = np.einsum("fkd,fd->fk", st.corner_normals, fn) < 0
+        candidates = away.sum(axis=1) >= 2
+        if not candidates.any():
+            return
+    drop = boundary_flaps(st.vertices, st.faces, candidates=candidates)
     if not drop.any() or drop.all():
         return
     first = st.where_face(int(np.argmax(drop)))

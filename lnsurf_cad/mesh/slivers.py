@@ -132,7 +132,8 @@ def fold_over_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return (n_rev >= 2) | ((n_nb == 1) & (n_rev == 1))
 
 
-def boundary_flaps(vertices: np.ndarray, faces: np.ndarray, rounds: int = 4) -> np.ndarray:
+def boundary_flaps(vertices: np.ndarray, faces: np.ndarray, rounds: int = 4,
+                   candidates: np.ndarray | None = None) -> np.ndarray:
     """(F,) bool: fold-over faces on the mesh boundary that no edge flip can remove, and
     the ones they uncover (a few rounds).
 
@@ -141,6 +142,7 @@ def boundary_flaps(vertices: np.ndarray, faces: np.ndarray, rounds: int = 4) -> 
     with; its reversed normal pulls the estimated normals at its corners 85° off all their
     other faces, and every G¹ element there folds.  Removing it keeps the mesh manifold
     (only the boundary moves); its vertices stay where other faces use them.
+    ``candidates`` (F,) bool: the only faces that may be removed (default all).
     """
     from .topology import mesh_edges
 
@@ -151,6 +153,8 @@ def boundary_flaps(vertices: np.ndarray, faces: np.ndarray, rounds: int = 4) -> 
         _edges, face_edges, _fw, counts = mesh_edges(sub)
         on_boundary = (counts[face_edges] == 1).any(axis=1)
         new = fold_over_faces(vertices, sub) & on_boundary
+        if candidates is not None:
+            new &= candidates[live]
         if not new.any():
             break
         drop[live[new]] = True
