@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from shapes import random_similarity
 
 from lnsurf_cad.mesh import Mesh, clean_mesh, wedges_of
 from lnsurf_cad.mesh.normals import estimate_normals
 from lnsurf_cad.mesh.slivers import fold_over_faces
-
-from shapes import random_similarity
 
 
 def _cap(R=10.0, tangle=False, polar=(0.1, 0.2)):

@@ -46,9 +46,9 @@ from .elements import element_fixed as _element_fixed  # noqa: F401 - used by te
 from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
 from .flips import CAP_ANGLE, cap_flips, delaunay_flips
-from .retriangulate import retriangulate_knots
 from .planar import find_regions
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
+from .retriangulate import retriangulate_knots
 from .surface import (
     BAD_STATUS,
     FAILED,
