@@ -34,21 +34,17 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import ConstructionError, name_places
-from ..mesh.normals import angle_weighted_sums, face_unit_normals
-from ..mesh.slivers import SLIVER_ANGLE, sliver_flips
-from ..mesh.vectors import _unit
 from . import edges as ek
-from .bisect import bisect_elements, split_ears
+from .bisect import bisect_elements
 from .corner_symmetry import symmetric_cubics
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
 from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
 from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
 from .fans import end_directions, fix_fans
-from .flips import CAP_ANGLE, cap_flips, delaunay_flips
+from .normal_edits import face_estimates, flat_facets, normals_back
 from .planar import find_regions
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
-from .retriangulate import retriangulate_knots
 from .surface import (
     BAD_STATUS,
     FAILED,
@@ -62,13 +58,13 @@ from .surface import (
     UNDECIDED,
     LNSurface,
 )
+from .tidy import MeshEdits, tidy_mesh
 
 PARABOLIC_DET = 1e-6  # |det(m0, m1, m2)| of unit normals below this: (nearly) parabolic
 DEMOTION_ROUNDS = 6  # rounds of turning LN neighbours of folded fallback elements
 PLANAR_TOL = 1e-12  # relative out-of-plane distance of a planar fallback element
 SPLIT_ROUNDS = 8  # rounds of bisecting the elements that stay folded (while they help)
 FACET_ROUNDS = 2  # rounds of making the elements that still fold flat facets
-FACET_KEEP_ANGLE = 1.0  # a corner normal this close (degrees) to the face's is kept
 LN_GOOD = (REGULAR, REPAIRED_CENTRE, REPAIRED_LENGTHS)
 
 
@@ -163,17 +159,11 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         ConstructionError: elements that stay folded or have no solution.
     """
     report = (lambda s, f: progress(s, f)) if progress else (lambda s, f: None)
-    flips = inserted = ears = reverted = caps = 0
-    knots = (0, 0)
+    inserted = reverted = 0
     n_input = len(mesh.vertices)
-    slivers = 0
+    edits = MeshEdits()
     if fallback:
-        mesh, flips = _planar_flips(mesh)
-        mesh, slivers = _sliver_flips(mesh)
-        mesh, knots = _retriangulate_knots(mesh)
-        mesh, caps = _cap_flips(mesh)
-        if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
-            mesh, ears = split_ears(mesh)
+        mesh, edits = tidy_mesh(mesh)
     best = first = None
     stale = 0
     last = SPLIT_ROUNDS + (mesh.normal_estimate is not None)  # (+ the normals-back round)
@@ -188,7 +178,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
             break  # done, or inserting vertices stopped helping (two rounds)
         if mesh.normal_estimate is not None:
             report("estimated normals back around folds", 0.8)
-            mesh, n_back = _normals_back(mesh, bad)
+            mesh, n_back = normals_back(mesh, bad)
             reverted += n_back
             continue
         if first is None:
@@ -225,24 +215,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if inserted:
         notes.insert(0, f"{inserted} vertices inserted (longest-edge bisection of elements "
                         "that folded; the input vertices and normals are kept)")
-    if ears:
-        notes.insert(0, f"{ears} face(s) split at an inserted centre point: their corner sat "
-                        "alone between two crease edges of a smooth crease")
-    if flips:
-        notes.insert(0, f"{flips} edge(s) flipped inside planar regions (Delaunay; the "
-                        "vertices and the plane are unchanged)")
-    if knots[0]:
-        notes.insert(0, f"{knots[0]} knot(s) of folded faces and caps ({knots[1]} faces with "
-                        "the ones around them) triangulated again where the surface is smooth; "
-                        "the vertices and normals are unchanged")
-    if caps:
-        notes.insert(0, f"{caps} edge(s) flipped to remove caps (triangles with a corner "
-                        f"above {CAP_ANGLE:g}°) where the surface is smooth; the vertices and "
-                        "normals are unchanged")
-    if slivers:
-        notes.insert(0, f"{slivers} fold-over sliver(s) (faces seen edge-on from all their "
-                        f"corner normals, > {SLIVER_ANGLE:g}°) removed by flipping an edge; "
-                        "the vertices and normals are unchanged")
+    notes[:0] = edits.notes()
     bad = np.nonzero(np.isin(out.status, BAD_STATUS))[0]
     surface = LNSurface(
         vertices=st.V, normals=np.asarray(mesh.normals, float), faces=st.faces,
@@ -252,9 +225,10 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         jacobian_min=out.jmin, notes=tuple(notes), corner_normals=st.cn, exact=exact,
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
-        info=dict(input_vertices=n_input, inserted_vertices=inserted + ears,
-                  split_ears=ears, flipped_edges=flips, cap_flips=caps,
-                  knots_retriangulated=knots[0], normals_set_back=reverted,
+        info=dict(input_vertices=n_input, inserted_vertices=inserted + edits.ears,
+                  split_ears=edits.ears, flipped_edges=edits.planar_flips,
+                  sliver_flips=edits.sliver_flips, cap_flips=edits.cap_flips,
+                  knots_retriangulated=edits.knots, normals_set_back=reverted,
                   flat_facets=last["facets"], last_resort_normals=last["estimated"],
                   last_resort_angle_deg=last["angle"],
                   face_lines=mesh.face_lines,
@@ -347,12 +321,12 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
     """For the elements that fold after every repair and insertion.
 
     1. The normals at their vertices are replaced by estimates from the faces of each
-       side (:func:`_face_estimates`), on the mesh before any vertex was inserted
+       side (:func:`.normal_edits.face_estimates`), on the mesh before any vertex was inserted
        (``first``: mesh, build state, folded elements): CAD normals turned inside a
        degenerate blend make every G¹ patch fold, and vertices inserted there inherit
        them; the angle-weighted estimate keeps the surface smooth.
-    2. What still folds becomes flat facets (:func:`_flat_facets`): exact plane elements
-       bounded by crease curves (FACET_ROUNDS rounds).
+    2. What still folds becomes flat facets (:func:`.normal_edits.flat_facets`): exact
+       plane elements bounded by crease curves (FACET_ROUNDS rounds).
 
     The round with the fewest folds is kept (the input's own build when none helps).
 
@@ -369,11 +343,10 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
         still = best.st.faces[best.bad()].ravel()
         at = np.union1d(st0.faces[bad0].ravel(), still[still < len(st0.V)])
         report("last resort: normals from the faces", 0.85)
-        mesh, n, turned = _face_estimates(mesh0, st0, at)
+        mesh, n, turned = face_estimates(mesh0, st0.V, st0.faces, st0.wedge, at)
         # (no vertices inserted in this round)
         cur = _build_round(mesh, fallback, repair, report, 0, best.reverted)
         if cur.n_bad < best.n_bad:
-            cur = _bisection_rounds(cur, fallback, repair, report)
             done.update(estimated=n, angle=turned)
             kept = (cur, dict(done))
         else:  # the facets go on from the insertions
@@ -383,149 +356,13 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
             break
         bad = cur.bad()
         report(f"last resort: flat facets ({k + 1})", 0.85)
-        mesh, turned = _flat_facets(cur.mesh, cur.st, bad)
+        mesh, turned = flat_facets(cur.mesh, cur.st.V, cur.st.faces, bad)
         done["facets"] += len(bad)
         done["angle"] = max(done["angle"], turned)
         cur = _build_round(mesh, fallback, repair, report, cur.inserted, cur.reverted)
         if cur.n_bad < kept[0].n_bad:
             kept = (cur, dict(done))
     return kept
-
-
-def _bisection_rounds(cur: _Round, fallback: bool, repair: bool, report) -> _Round:
-    """Longest-edge bisection of the elements that fold (:mod:`.bisect`), round after
-    round while it helps (SPLIT_ROUNDS at most, stopping after two rounds without
-    gain); the round with the fewest folds."""
-    best, stale = cur, 0
-    for k in range(SPLIT_ROUNDS):
-        if cur.n_bad == 0 or stale >= 2:
-            break
-        report(f"last resort: inserting vertices ({k + 1})", 0.85)
-        mesh, n = bisect_elements(cur.mesh, cur.st, cur.bad())
-        if n == 0:
-            break
-        cur = _build_round(mesh, fallback, repair, report, cur.inserted + n, cur.reverted)
-        best, stale = (cur, 0) if cur.n_bad < best.n_bad else (best, stale + 1)
-    return best
-
-
-def _face_estimates(mesh, st, vertices: np.ndarray):
-    """The mesh with the normals of every side (wedge) at ``vertices`` replaced by the
-    angle-weighted normal of that side's faces; the number of corners changed and the
-    largest change in degrees."""
-    from dataclasses import replace
-
-    est = _unit(angle_weighted_sums(st.V, st.faces, st.wedge, int(st.wedge.max()) + 1))
-    at = np.isin(st.faces, vertices)
-    cn = mesh.face_corner_normals().copy()
-    new = est[st.wedge]
-    cos = np.einsum("fkd,fkd->fk", cn, new)
-    change = at & (cos < np.cos(np.radians(FACET_KEEP_ANGLE)))
-    cn[change] = new[change]
-    turned = float(np.degrees(np.arccos(np.clip(cos[change], -1, 1))).max()) \
-        if change.any() else 0.0
-    return replace(mesh, corner_normals=cn, normal_estimate=None), int(change.sum()), turned
-
-
-def _flat_facets(mesh, st, bad: np.ndarray):
-    """The mesh with the corner normals of the elements ``bad`` set to their face normal
-    (kept where within FACET_KEEP_ANGLE of it), and the largest change in degrees.
-
-    A triangle whose given or estimated normals fold every G¹ patch over it (CAD normals
-    turned inside a degenerate blend; a scan's crease whose bisection left slivers) keeps
-    its vertices but takes its own plane's normal at its corners: the corners become new
-    wedges, its edges creases (one curve shared with the neighbour, along m_A × m_B), and
-    the element a planar one, exact.  The neighbours keep their normals."""
-    from dataclasses import replace
-
-    fn = face_unit_normals(st.V, st.faces[bad])
-    cn = mesh.face_corner_normals().copy()
-    old = cn[bad]
-    cos = np.einsum("kcd,kd->kc", old, fn)
-    keep = cos >= np.cos(np.radians(FACET_KEEP_ANGLE))
-    cn[bad] = np.where(keep[..., None], old, fn[:, None, :])
-    turned = float(np.degrees(np.arccos(np.clip(cos[~keep], -1, 1))).max()) if (~keep).any() \
-        else 0.0
-    return replace(mesh, corner_normals=cn, normal_estimate=None), turned
-
-
-def _normals_back(mesh, bad: np.ndarray):
-    """The mesh with the estimated normals (before :mod:`lnsurf_cad.mesh.normal_fit`) back
-    at every corner of the vertices of the elements ``bad``, and how many corners changed.
-    The normals fitted to the chords make LN elements regular far more often, but their
-    roughness can fold a fallback element whose edges are all Hermite curves."""
-    from dataclasses import replace
-
-    at = np.isin(mesh.faces, np.unique(mesh.faces[bad]))
-    cn = mesh.face_corner_normals().copy()
-    changed = at & (cn != mesh.normal_estimate).any(axis=2)
-    cn[at] = mesh.normal_estimate[at]
-    return replace(mesh, corner_normals=cn, normal_estimate=None), int(changed.sum())
-
-
-def _sliver_flips(mesh):
-    """Edge flips that remove fold-over slivers (:func:`.flips.sliver_flips`)."""
-    from dataclasses import replace
-
-    from ..mesh import wedges_of
-
-    wedge, _ = wedges_of(mesh)
-    carried = () if mesh.normal_estimate is None else (mesh.normal_estimate,)
-    faces, cn, carried, n = sliver_flips(np.asarray(mesh.vertices, float), mesh.faces,
-                                         mesh.face_corner_normals(), wedge, carried)
-    if n == 0:
-        return mesh, 0
-    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
-                   normal_estimate=carried[0] if carried else None), n
-
-
-def _retriangulate_knots(mesh):
-    """Knots of folded faces and caps triangulated again where the surface is smooth
-    (:mod:`.retriangulate`); (mesh, (knots, faces replaced))."""
-    from dataclasses import replace
-
-    from ..mesh import wedges_of
-
-    wedge, _ = wedges_of(mesh)
-    carried = () if mesh.normal_estimate is None else (mesh.normal_estimate,)
-    faces, cn, carried, n, replaced = retriangulate_knots(
-        np.asarray(mesh.vertices, float), mesh.faces, mesh.face_corner_normals(), wedge,
-        carried)
-    if n == 0:
-        return mesh, (0, 0)
-    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
-                   normal_estimate=carried[0] if carried else None), (n, replaced)
-
-
-def _cap_flips(mesh):
-    """Edge flips that remove caps where the surface is smooth (:func:`.flips.cap_flips`)."""
-    from dataclasses import replace
-
-    from ..mesh import wedges_of
-
-    wedge, _ = wedges_of(mesh)
-    carried = () if mesh.normal_estimate is None else (mesh.normal_estimate,)
-    faces, cn, carried, n = cap_flips(np.asarray(mesh.vertices, float), mesh.faces,
-                                      mesh.face_corner_normals(), wedge, carried)
-    if n == 0:
-        return mesh, 0
-    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
-                   normal_estimate=carried[0] if carried else None), n
-
-
-def _planar_flips(mesh):
-    """Delaunay flips of the slivers inside planar regions (:mod:`.flips`)."""
-    from dataclasses import replace
-
-    from ..mesh import wedges_of
-
-    wedge, _ = wedges_of(mesh)
-    faces, cn, n = delaunay_flips(np.asarray(mesh.vertices, float), mesh.faces,
-                                  mesh.face_corner_normals(), wedge)
-    if n == 0:
-        return mesh, 0
-    return replace(mesh, faces=faces, corner_normals=cn, quads=None, face_quads=None,
-                   normal_estimate=None), n
 
 
 def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:

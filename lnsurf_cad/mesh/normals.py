@@ -101,10 +101,12 @@ def _rings(n_vertices: int, faces: np.ndarray):
 #: tangent plane (smaller / larger second moment) and turns the angle-weighted normal by
 #: at most QUADRIC_MAX_TURN degrees.  Measured against the exact normals of OCCT
 #: tessellations written as STL (wing, Ball, ec_turbine-A at deflection 0.01): largest
-#: error 49.5° → 9.7°, 22.6° → 20.6°, 57.1° → 37.3°; 99th percentile 28.4° → 5.5° on the
-#: ruled wing, whose strips of needles gave the fit one point across.
+#: error 49.5° → 9.7°, 22.6° → 22.3°, 57.1° → 37.3°; 99th percentile 28.4° → 9.2° on the
+#: ruled wing, whose strips of needles gave the fit one point across.  (A 5° limit was
+#: better still on these, 37.3° → 37.3°, p99 5.5° on the wing, but it took the scan
+#: bunny_ipc.ply from 0 to 1 folded element: a scan needs the smoothing.)
 QUADRIC_MIN_SPREAD = 0.15
-QUADRIC_MAX_TURN = 5.0
+QUADRIC_MAX_TURN = 15.0
 
 
 def _quadric_fit(V, N0, nb):
