@@ -21,14 +21,19 @@ REAL = os.path.join(os.path.dirname(HERE), "samples", "real")
 
 MESHES = ["fuze.obj", "bunny_ipc.ply", "featuretype.ply", "bunny.ply", "bunny_sliver_crop.obj",
           "bunny_fold_crop.obj", "turbine_blend_crop.obj"]
-# (STEP part, relative deflection, angular deflection)
+OCC = os.path.join(os.path.dirname(HERE), "samples", "occ")
+# (CAD part, relative deflection, angular deflection, file format): OBJ with one normal per
+# face node (a CAD system's export), or STL (no normals: estimated, as from a slicer)
 TESSELLATIONS = [
-    ("ec_turbine-A.stp", 0.01, 0.5),
-    ("bug28366_fuselage.stp", 0.01, 0.5),
-    ("ec_soapbox-A.stp", 0.01, 0.5),
-    ("featuretype.STEP", 0.01, 0.5),
-    ("featuretype.STEP", 0.002, 0.3),
-    ("bug28366_fuselage.stp", 0.002, 0.3),  # folded twice before the crack fix of 2026-12-17
+    ("ec_turbine-A.stp", 0.01, 0.5, "obj"),
+    ("bug28366_fuselage.stp", 0.01, 0.5, "obj"),
+    ("ec_soapbox-A.stp", 0.01, 0.5, "obj"),
+    ("featuretype.STEP", 0.01, 0.5, "obj"),
+    ("featuretype.STEP", 0.002, 0.3, "obj"),
+    ("bug28366_fuselage.stp", 0.002, 0.3, "obj"),  # folded twice before the crack fix of 2026-12-17
+    ("ec_turbine-A.stp", 0.01, 0.5, "stl"),
+    ("wing.brep", 0.005, 0.4, "obj"),  # ruled: strips of needles; 1 folded before 2026-12-22
+    ("shell1.brep", 0.01, 0.5, "obj"),  # collapsed corners of CAD faces
 ]
 # the base surface only: bunny.ply's STEP with one offset is 1.1 GB and took 480 s of CI's
 # 20 minutes to write and read back; its offset faces come from the same code as those of
@@ -38,18 +43,26 @@ BASE_ONLY = {"bunny.ply"}
 KNOWN_FOLDS = {
     "turbine_blend_crop.obj": "a degenerate CAD blend (faces of 1e-6 x the median area, given "
                               "normals 50-110° from them): one element stays folded",
+    "shell1.brep@0.01": "knots of caps at the collapsed corners of 7 CAD faces, across creases "
+                        "and with OCCT's normals 90° off there: elements stay folded",
 }
 
 
-def _tessellation_obj(tmp_path, part, rel, ang) -> str:
+def _tessellation_file(tmp_path, part, rel, ang, fmt) -> str:
     pytest.importorskip("OCP")
     from lnsurf_cad.mesh import write_obj
     from lnsurf_cad.occ import tessellate
     from lnsurf_cad.occ.sampling import read_shape
 
-    mesh = tessellate(read_shape(os.path.join(REAL, part)), rel, ang)
-    path = tmp_path / (os.path.splitext(part)[0] + ".obj")
-    write_obj(path, mesh, keep_quads=False)  # one v/vn per face node, like an export
+    folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
+    mesh = tessellate(read_shape(os.path.join(folder, part)), rel, ang)
+    path = tmp_path / (os.path.splitext(part)[0] + "." + fmt)
+    if fmt == "stl":
+        import trimesh
+
+        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
+    else:
+        write_obj(path, mesh, keep_quads=False)  # one v/vn per face node, like an export
     return str(path)
 
 
@@ -58,11 +71,11 @@ def _cases():
         marks = [pytest.mark.xfail(reason=KNOWN_FOLDS[name], strict=True)] \
             if name in KNOWN_FOLDS else []
         yield pytest.param(("mesh", name), id=name, marks=marks)
-    for part, rel, ang in TESSELLATIONS:
-        key = f"{part}@{rel:g}"
+    for part, rel, ang, fmt in TESSELLATIONS:
+        key = f"{part}@{rel:g}" + ("" if fmt == "obj" else f".{fmt}")
         marks = [pytest.mark.xfail(reason=KNOWN_FOLDS[key], strict=True)] \
             if key in KNOWN_FOLDS else []
-        yield pytest.param(("tess", part, rel, ang), id=key, marks=marks)
+        yield pytest.param(("tess", part, rel, ang, fmt), id=key, marks=marks)
 
 
 @pytest.mark.parametrize("case", list(_cases()))
@@ -74,7 +87,7 @@ def test_real_input_gives_a_valid_g1_surface_and_offset(case, tmp_path, capsys):
     from lnsurf_cad.occ import read_step
 
     src = (os.path.join(REAL, case[1]) if case[0] == "mesh"
-           else _tessellation_obj(tmp_path, *case[1:]))
+           else _tessellation_file(tmp_path, *case[1:]))
     mesh = read_mesh(src)
     size = mesh.bbox_diagonal()
     out, js = tmp_path / "out.step", tmp_path / "s.json"
