@@ -126,26 +126,3 @@ def test_estimated_normals_on_a_strip_of_needles(seed):
     N = estimate_normals(s * V @ Rm.T + t, F)
     err = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", N, true @ Rm.T), -1, 1)))
     assert np.median(err) < 3.0 and err.max() < 20.0, (np.median(err), err.max())
-
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_cap_is_flipped_where_smooth_and_kept_across_a_crease(seed):
-    from lnsurf_cad.ln.flips import _min_angles, cap_flips
-
-    R = 30.0  # corner normals within 4°
-    xy = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, 0.02], [0.0, -1.0]])  # a, b, p, q
-    V = np.column_stack([xy, np.sqrt(R * R - (xy**2).sum(axis=1))])
-    N = V / R
-    F = np.array([[0, 1, 2], [1, 0, 3]])  # the cap (a, b, p): 177.7° at p
-    Vm, Nm, _ = _moved(V, N, seed)
-    cn = Nm[F]
-    wedge = F.copy()  # one wedge per vertex: smooth
-    faces, cn2, _, n = cap_flips(Vm, F, cn, wedge)
-    assert n == 1 and sorted(map(sorted, faces.tolist())) == [[0, 2, 3], [1, 2, 3]]
-    assert _min_angles(Vm, faces).min() > 10 * _min_angles(Vm, F).min()
-    np.testing.assert_allclose(cn2.reshape(-1, 3), Nm[faces.ravel()], atol=0)
-    fn = np.cross(Vm[faces[:, 1]] - Vm[faces[:, 0]], Vm[faces[:, 2]] - Vm[faces[:, 0]])
-    assert (np.einsum("fd,fd->f", fn, Nm[faces[:, 0]]) > 0).all()  # orientation kept
-    crease = wedge.copy()
-    crease[1, 1] = 9  # vertex a in another wedge on the second face: a crease edge
-    assert cap_flips(Vm, F, cn, crease)[3] == 0

@@ -227,7 +227,7 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         region=region, regions=tuple(regions),
         info=dict(input_vertices=n_input, inserted_vertices=inserted + edits.ears,
                   split_ears=edits.ears, flipped_edges=edits.planar_flips,
-                  sliver_flips=edits.sliver_flips, cap_flips=edits.cap_flips,
+                  sliver_flips=edits.sliver_flips,
                   knots_retriangulated=edits.knots, normals_set_back=reverted,
                   flat_facets=last["facets"], last_resort_normals=last["estimated"],
                   last_resort_angle_deg=last["angle"],

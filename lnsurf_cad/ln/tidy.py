@@ -7,8 +7,10 @@ In order (:func:`tidy_mesh`):
 1. Delaunay flips inside planar regions (:func:`.flips.delaunay_flips`);
 2. flips of fold-over slivers (:func:`lnsurf_cad.mesh.slivers.sliver_flips`);
 3. knots of folded faces and caps triangulated again (:mod:`.retriangulate`);
-4. flips of the remaining caps (:func:`.flips.cap_flips`);
-5. ears split at a centre point (given normals: :func:`.bisect.split_ears`).
+4. ears split at a centre point (given normals: :func:`.bisect.split_ears`).
+
+(Flipping the long edge of the remaining caps where the corner normals agree within 10°
+was tried: no fewer folds on shell1.brep, one more on the fine ec_turbine-A tessellation.)
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 
 from ..mesh.slivers import SLIVER_ANGLE, sliver_flips
 from .bisect import split_ears
-from .flips import CAP_ANGLE, cap_flips, delaunay_flips
+from .flips import delaunay_flips
 from .retriangulate import retriangulate_knots
 
 
@@ -31,7 +33,6 @@ class MeshEdits:
     sliver_flips: int = 0
     knots: int = 0
     knot_faces: int = 0
-    cap_flips: int = 0
     ears: int = 0
 
     def notes(self) -> list[str]:
@@ -41,10 +42,6 @@ class MeshEdits:
             out.append(f"{self.sliver_flips} fold-over sliver(s) (faces seen edge-on from all "
                        f"their corner normals, > {SLIVER_ANGLE:g}°) removed by flipping an "
                        "edge; the vertices and normals are unchanged")
-        if self.cap_flips:
-            out.append(f"{self.cap_flips} edge(s) flipped to remove caps (triangles with a "
-                       f"corner above {CAP_ANGLE:g}°) where the surface is smooth; the vertices "
-                       "and normals are unchanged")
         if self.knots:
             out.append(f"{self.knots} knot(s) of folded faces and caps ({self.knot_faces} faces "
                        "with the ones around them) triangulated again where the surface is "
@@ -63,11 +60,10 @@ def tidy_mesh(mesh) -> tuple[object, MeshEdits]:
     mesh, planar = _edit(mesh, _delaunay)
     mesh, slivers = _edit(mesh, sliver_flips)
     mesh, (knots, knot_faces) = _edit(mesh, retriangulate_knots)
-    mesh, caps = _edit(mesh, cap_flips)
     ears = 0
     if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
         mesh, ears = split_ears(mesh)
-    return mesh, MeshEdits(planar, slivers, knots, knot_faces, caps, ears)
+    return mesh, MeshEdits(planar, slivers, knots, knot_faces, ears)
 
 
 def _delaunay(vertices, faces, corner_normals, wedge, carried):
