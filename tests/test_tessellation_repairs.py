@@ -126,3 +126,76 @@ def test_estimated_normals_on_a_strip_of_needles(seed):
     N = estimate_normals(s * V @ Rm.T + t, F)
     err = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", N, true @ Rm.T), -1, 1)))
     assert np.median(err) < 3.0 and err.max() < 20.0, (np.median(err), err.max())
+
+
+def _per_corner(V, F, CN):
+    """One vertex per face corner, as a CAD system's export writes them."""
+    return V[F].reshape(-1, 3), np.arange(3 * len(F)).reshape(-1, 3), CN.reshape(-1, 3)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_stray_normal_of_one_side_joins_the_side_that_fits_its_faces(seed):
+    """OCCT's normal at the collapsed corner of a CAD face is arbitrary (shell1.brep: four
+    of eight nodes at one point 24-60° off the plane every face there lies in).  The side
+    of faces with that normal joins the other side: no false crease, the exact normal."""
+    V, F, N = _cap()
+    CN = N[F].copy()
+    stray = np.array([np.sin(np.radians(40)), 0.0, np.cos(np.radians(40))])
+    CN[:2, 0] = stray  # the pole's corners of two neighbouring faces: 40° off
+    V, N, Rm = _moved(V, N, seed)
+    CN = CN @ Rm.T
+    m = clean_mesh(Mesh.from_arrays(*_per_corner(V, F, CN)))
+    assert any("false crease is gone" in n for n in m.notes), m.notes
+    assert not any(n.startswith("creases") for n in m.notes), m.notes
+    pole = m.corner_normals[np.all(np.isclose(m.vertices[m.faces], V[0], atol=1e-9), axis=-1)]
+    assert len(pole) == 6
+    np.testing.assert_allclose(pole, np.broadcast_to(Rm @ [0, 0, 1.0], pole.shape), atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_real_crease_keeps_both_sides(seed):
+    """A ridge (two planes at 120°): each side's normal fits its own faces and is 60° from
+    the other's, so nothing is joined."""
+    x, y = np.meshgrid(np.linspace(-2, 2, 5), np.linspace(0, 2, 3), indexing="ij")
+    V = np.stack([x.ravel(), y.ravel(), -np.tan(np.radians(30)) * np.abs(x.ravel())], 1)
+    idx = np.arange(15).reshape(5, 3)
+    F = np.array([t for i in range(4) for j in range(2) for t in
+                  ([idx[i, j], idx[i + 1, j], idx[i + 1, j + 1]],
+                   [idx[i, j], idx[i + 1, j + 1], idx[i, j + 1]])])
+    side = np.sign(V[F].mean(axis=1)[:, 0])
+    fn = np.stack([-side * np.sin(np.radians(30)), 0 * side,
+                   np.full_like(side, np.cos(np.radians(30)))], 1)
+    CN = np.repeat(fn[:, None], 3, axis=1)
+    Rm, t, s = random_similarity(seed)
+    m = clean_mesh(Mesh.from_arrays(*_per_corner(s * V @ Rm.T + t, F, CN @ Rm.T)))
+    assert not any("false crease" in n for n in m.notes), m.notes
+    assert any(n.startswith("creases: 2 edges, 3 vertices") for n in m.notes), m.notes
+
+
+def test_exact_normals_next_to_caps_of_a_cad_tessellation_are_kept():
+    """A cap's normal is rounding, and its corner of nearly 180° outweighed the other
+    faces: on OCCT's tessellation of shell1.brep a cap of 179.3° had the exact normals of
+    two smooth vertices replaced, 57° off every other face around them.  Now every vertex
+    whose copies carry one normal keeps it."""
+    pytest.importorskip("OCP")
+    import os
+
+    from scipy.spatial import cKDTree
+
+    from lnsurf_cad.occ import tessellate
+    from lnsurf_cad.occ.sampling import read_shape
+
+    path = os.path.join(os.path.dirname(__file__), "..", "samples", "occ", "shell1.brep")
+    raw = tessellate(read_shape(path), 0.01, 0.5)
+    m = clean_mesh(raw)
+    size = np.linalg.norm(np.ptp(raw.vertices, axis=0))
+    copies = cKDTree(raw.vertices).query_ball_point(m.vertices, 1e-9 * size)
+    changed = 0
+    for v, js in enumerate(copies):
+        given = raw.normals[js]
+        if (given @ given[0]).min() < np.cos(np.radians(0.5)):
+            continue  # a crease or a singular point: several normals
+        mine = m.corner_normals[m.faces == v]
+        changed += int((mine @ given[0]).min() < np.cos(np.radians(1.0)))
+    assert changed == 0
+    assert any("false crease is gone" in n for n in m.notes), m.notes

@@ -24,6 +24,10 @@ stages over one :class:`_Cleaning` state:
    faces are in different wedges at either end is a crease edge.  Estimated normals are
    computed per wedge (angle-weighted; smooth vertices refined by the quadric fit of
    :mod:`.normals`);
+   given normals that face away from their faces, or stand edge-on to them, are replaced
+   by estimates (:func:`_reversed_given_normals`), and a side whose given normal is far
+   from its faces while another side's normal fits them joins that side
+   (:func:`_stray_given_normals`: OCCT's normals at the collapsed corners of CAD faces);
 7. :func:`_fit_normals` -- estimated normals (and given ones when ``normal_tol`` is
    passed) are moved within ``normal_tol`` so that the chords of the smooth edges make
    equal angles with the two tangent planes (:mod:`.normal_fit`); the largest change is
@@ -157,6 +161,8 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
              smooth_angle=smooth_angle)
     if not mesh.normals_estimated:
         _reversed_given_normals(st)
+        _stray_given_normals(st)
+    _crease_note(st, estimated=mesh.normals_estimated, crease_angle=crease_angle)
     if normal_tol is None:
         normal_tol = ESTIMATED_NORMAL_TOL if mesh.normals_estimated else 0.0
     _fit_normals(st, normal_tol, estimated=mesh.normals_estimated)
@@ -482,10 +488,14 @@ def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: 
         st.corner_normals = _wedge_normals(st, fn)
     else:
         _join_close_normals(st)
-    V = len(st.vertices)
+
+
+def _crease_note(st: _Cleaning, estimated: bool, crease_angle: float) -> None:
+    """The creases that are left, in one note."""
+    faces = st.faces
     w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
     w_vertex[st.wedge.ravel()] = faces.ravel()
-    per_vertex = np.bincount(w_vertex, minlength=V)
+    per_vertex = np.bincount(w_vertex, minlength=len(st.vertices))
     n_crease_v = int(np.count_nonzero(per_vertex > 1))
     if n_crease_v:
         n_e = int(crease_edge_mask(faces, st.wedge).sum())
@@ -716,10 +726,13 @@ def _reversed_given_normals(st: _Cleaning) -> None:
     dots = np.einsum("fkd,fd->fk", st.corner_normals, fn)
     wn = _per_wedge(st)
     # a fold-over sliver (reversed against its neighbours, as BRepMesh leaves them at the
-    # collapsed corners of CAD faces) is the anomaly, not the normals: it judges none
-    from .slivers import fold_over_faces
+    # collapsed corners of CAD faces) is the anomaly, not the normals: it judges none; nor
+    # does a cap, whose nearly collinear corners leave its normal to rounding and whose
+    # wide corner would outweigh the other faces in the mean (``shell1.brep``: a cap of
+    # 179.3° took the exact normals of two vertices 57° off their other faces)
+    from .slivers import cap_faces, fold_over_faces
 
-    judged = ~fold_over_faces(st.vertices, faces)
+    judged = ~fold_over_faces(st.vertices, faces) & ~cap_faces(st.vertices, faces)
     mean = _angle_weighted_sum(st, fn * judged[:, None])
     mean = _unit(np.where(_norm(mean)[:, None] > 0, mean, _angle_weighted_sum(st, fn)))
     judge = np.broadcast_to(judged[:, None], dots.shape)
@@ -741,6 +754,74 @@ def _reversed_given_normals(st: _Cleaning) -> None:
            if (edge_on & (worst >= 0)).any() else "")
         + f"(first at {st.where_vertex(v, normal=True)}; singular points of a CAD surface?) "
         "replaced by estimates from the faces: the surface does not take those normals")
+
+
+#: a side's given normal this far (degrees) from one of its faces is a stray when the normal
+#: of another side of the same vertex fits those faces at least twice as well
+STRAY_ANGLE = 15.0
+
+
+def _stray_given_normals(st: _Cleaning) -> None:
+    """A side of a crease vertex whose given normal fits its own faces much worse than the
+    normal of another side of the vertex joins that side (reported).
+
+    At the collapsed corner of a CAD face OCCT evaluates the normal at a singular
+    parameter and returns an arbitrary direction (``shell1.brep``: eight nodes at one
+    point, four of them 24-60° off the plane that all the faces around it lie in, which the
+    other four give exactly).  The stray normals make false creases whose curves leave the
+    vertex at random.  A real crease keeps its sides: there the other side's normal is
+    far from this side's faces.  Caps and fold-over slivers do not judge (as in
+    :func:`_reversed_given_normals`).
+    """
+    from .slivers import cap_faces, fold_over_faces
+
+    faces = st.faces
+    V = len(st.vertices)
+    w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
+    w_vertex[st.wedge.ravel()] = faces.ravel()
+    sides = np.bincount(w_vertex, minlength=V)
+    if not (sides > 1).any():
+        return
+    fn = _face_normals(st)
+    judged = ~fold_over_faces(st.vertices, faces) & ~cap_faces(st.vertices, faces)
+    wn = _per_wedge(st)
+    flat_w = st.wedge.ravel()
+    flat_f = np.repeat(np.arange(len(faces)), 3)
+    use = judged[flat_f] & (sides[w_vertex[flat_w]] > 1)
+    cw, cf = flat_w[use], flat_f[use]
+    own = np.full(st.n_wedges, 1.0)  # worst cosine to the wedge's own faces
+    np.minimum.at(own, cw, np.einsum("cd,cd->c", wn[cw], fn[cf]))
+    lim = np.cos(np.radians(STRAY_ANGLE))
+    target = np.arange(st.n_wedges)
+    by_vertex = np.argsort(w_vertex, kind="stable")
+    start = np.searchsorted(w_vertex[by_vertex], np.arange(V + 1))
+    for w in np.nonzero(own < lim)[0].tolist():
+        v = int(w_vertex[w])
+        others = by_vertex[start[v]:start[v + 1]]
+        others = others[(others != w) & (own[others] >= lim)]  # sides that fit their faces
+        if len(others) == 0:
+            continue
+        mine = cf[cw == w]
+        fit = np.einsum("ud,fd->uf", wn[others], fn[mine]).min(axis=1)
+        u = int(np.argmax(fit))
+        own_angle = np.degrees(np.arccos(np.clip(own[w], -1, 1)))
+        if np.degrees(np.arccos(np.clip(fit[u], -1, 1))) < 0.5 * own_angle:
+            target[w] = others[u]
+    moved = np.nonzero(target != np.arange(st.n_wedges))[0]
+    if len(moved) == 0:
+        return
+    change = np.degrees(np.arccos(np.clip(np.einsum("wd,wd->w", wn[moved], wn[target[moved]]),
+                                          -1, 1)))
+    f, k = (int(x) for x in np.argwhere(st.wedge == moved[0])[0])
+    first = st.where_vertex(int(faces[f, k]), normal=True)
+    st.corner_normals = wn[target[st.wedge]]
+    _, relabel = np.unique(target[st.wedge], return_inverse=True)
+    st.wedge = relabel.reshape(-1, 3)
+    st.n_wedges = int(relabel.max()) + 1
+    st.notes.append(
+        f"{_count(len(moved), 'given normal')} at crease vertices far from their own faces and "
+        f"close to another side's normal (first at {first}; collapsed corners of CAD faces?) "
+        f"replaced by that normal: the false crease is gone (largest change {change.max():.3g}°)")
 
 
 def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:

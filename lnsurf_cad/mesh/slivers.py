@@ -115,6 +115,23 @@ def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.nda
     return faces, cn, tuple(carried), total
 
 
+#: a face with a corner wider than this (degrees) is a cap: its three points are nearly
+#: collinear, so its normal is set by the apex's tiny offset from the long edge (BRepMesh
+#: leaves such caps along the nearly straight borders of CAD faces)
+CAP_ANGLE = 170.0
+
+
+def cap_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) bool: faces with a corner wider than CAP_ANGLE (their normal is unreliable)."""
+    p = vertices[faces]
+    widest = np.zeros(len(faces))
+    for k in range(3):
+        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
+        ang = np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.einsum("ij,ij->i", a, b))
+        widest = np.maximum(widest, ang)
+    return widest > np.radians(CAP_ANGLE)
+
+
 def fold_over_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) bool: faces reversed against at least two of their edge neighbours (normals
     more than FOLD_ANGLE apart) or against their only one."""
