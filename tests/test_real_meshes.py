@@ -43,8 +43,9 @@ BASE_ONLY = {"bunny.ply"}
 KNOWN_FOLDS = {
     "turbine_blend_crop.obj": "a degenerate CAD blend (faces of 1e-6 x the median area, given "
                               "normals 50-110° from them): one element stays folded",
-    "shell1.brep@0.01": "knots of caps at the collapsed corners of 7 CAD faces, across creases "
-                        "and with OCCT's normals 90° off there: elements stay folded",
+    "shell1.brep@0.01": "one element stays folded (18 before the stray normals at collapsed "
+                        "corners were joined): a near-cap (167°) 20° off the normals at its "
+                        "corners",
 }
 
 

@@ -160,8 +160,9 @@ def clean_mesh(mesh: Mesh, *, crease_angle: float = CREASE_ANGLE, strict: bool =
     _creases(st, estimated=mesh.normals_estimated, crease_angle=crease_angle,
              smooth_angle=smooth_angle)
     if not mesh.normals_estimated:
-        _reversed_given_normals(st)
-        _stray_given_normals(st)
+        replaced = _reversed_given_normals(st)
+        if _stray_given_normals(st) or replaced:  # sides with close normals now join
+            _creases(st, estimated=False, crease_angle=crease_angle, smooth_angle=smooth_angle)
     _crease_note(st, estimated=mesh.normals_estimated, crease_angle=crease_angle)
     if normal_tol is None:
         normal_tol = ESTIMATED_NORMAL_TOL if mesh.normals_estimated else 0.0
@@ -710,7 +711,7 @@ def _facing_normals(st: _Cleaning, fn: np.ndarray, wn: np.ndarray,
 EDGE_ON_ANGLE = 85.0
 
 
-def _reversed_given_normals(st: _Cleaning) -> None:
+def _reversed_given_normals(st: _Cleaning) -> bool:
     """Given normals more than 90° from one of the faces of their side, or more than
     EDGE_ON_ANGLE from the faces' angle-weighted normal, are replaced by an estimate from
     those faces (reported).
@@ -741,7 +742,7 @@ def _reversed_given_normals(st: _Cleaning) -> None:
     edge_on = np.einsum("wd,wd->w", wn, mean) < np.cos(np.radians(EDGE_ON_ANGLE))
     bad = (worst < 0) | edge_on
     if not bad.any():
-        return
+        return False
     wn[bad] = mean[bad]
     wn, _ = _facing_normals(st, fn, wn, judge)
     at = bad[st.wedge]
@@ -754,6 +755,7 @@ def _reversed_given_normals(st: _Cleaning) -> None:
            if (edge_on & (worst >= 0)).any() else "")
         + f"(first at {st.where_vertex(v, normal=True)}; singular points of a CAD surface?) "
         "replaced by estimates from the faces: the surface does not take those normals")
+    return True
 
 
 #: a side's given normal this far (degrees) from one of its faces is a stray when the normal
@@ -761,7 +763,7 @@ def _reversed_given_normals(st: _Cleaning) -> None:
 STRAY_ANGLE = 15.0
 
 
-def _stray_given_normals(st: _Cleaning) -> None:
+def _stray_given_normals(st: _Cleaning) -> bool:
     """A side of a crease vertex whose given normal fits its own faces much worse than the
     normal of another side of the vertex joins that side (reported).
 
@@ -781,7 +783,7 @@ def _stray_given_normals(st: _Cleaning) -> None:
     w_vertex[st.wedge.ravel()] = faces.ravel()
     sides = np.bincount(w_vertex, minlength=V)
     if not (sides > 1).any():
-        return
+        return False
     fn = _face_normals(st)
     judged = ~fold_over_faces(st.vertices, faces) & ~cap_faces(st.vertices, faces)
     wn = _per_wedge(st)
@@ -809,7 +811,7 @@ def _stray_given_normals(st: _Cleaning) -> None:
             target[w] = others[u]
     moved = np.nonzero(target != np.arange(st.n_wedges))[0]
     if len(moved) == 0:
-        return
+        return False
     change = np.degrees(np.arccos(np.clip(np.einsum("wd,wd->w", wn[moved], wn[target[moved]]),
                                           -1, 1)))
     f, k = (int(x) for x in np.argwhere(st.wedge == moved[0])[0])
@@ -822,6 +824,7 @@ def _stray_given_normals(st: _Cleaning) -> None:
         f"{_count(len(moved), 'given normal')} at crease vertices far from their own faces and "
         f"close to another side's normal (first at {first}; collapsed corners of CAD faces?) "
         f"replaced by that normal: the false crease is gone (largest change {change.max():.3g}°)")
+    return True
 
 
 def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
