@@ -106,6 +106,9 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
             err_regular = float(face_err[regular].max())
             above_regular = int(np.count_nonzero(face_err[regular] > offset_tol))
     _label, pieces = desc.face_components()
+    from .ln.crease_offsets import crease_offset_gaps
+
+    creases = crease_offset_gaps(surface, d)
     return {
         "distance": float(d),
         "exact_area_share": float(areas[exact].sum() / max(areas.sum(), 1e-300)),
@@ -122,6 +125,9 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
         "self_intersecting_elements": int(len(si)),
         "closer_than_d_elements": int(len(off.global_overlaps(local=si))),
         "pieces": int(pieces),
+        "crease_gap_edges": int(len(creases.gap_edges)),
+        "crease_gap_max": float(creases.max_gap) / size,
+        "crease_overlap_edges": int(len(creases.overlap_edges)),
         "open_edges": int(len(desc.boundary_edges)),
         "backward_error": None if not back or back[0] is None else float(back[0]),
     }
@@ -193,7 +199,14 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
             warn += (f", WARNING: comes closer than |d| to the surface at "
                      f"{o['closer_than_d_elements']} element(s) (the surface bends back "
                      "within |d|: global self-intersection, trim the tool-centre surface)")
-        opened = (f"; {o['pieces']} pieces, open along creases" if o["pieces"] > 1 else "")
+        opened = (f"; {o['pieces']} pieces" if o["pieces"] > 1 else "")
+        if o.get("crease_gap_edges"):
+            opened += (f"; open along {o['crease_gap_edges']} convex crease edge(s) (gap up to "
+                       f"{o['crease_gap_max']:.2g} x size: the rolling-ball surface of radius "
+                       "|d| is not built)")
+        if o.get("crease_overlap_edges"):
+            opened += (f"; crosses itself along {o['crease_overlap_edges']} concave crease "
+                       "edge(s) (the two sides' offsets are not trimmed against each other)")
         out.append(f"  offset {o['distance']:<+8g} exact on {100 * o['exact_area_share']:.1f}% "
                    f"of the area (forward error {o['forward_error']:.1e} x size{bks}){approx}"
                    f"{opened}{warn}")
