@@ -24,26 +24,36 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 REAL = os.path.join(ROOT, "samples", "real")
+OCC = os.path.join(ROOT, "samples", "occ")
 OUT = os.path.join(ROOT, "benchmarks", "results", "real_meshes.md")
 
 MESHES = ["fuze.obj", "bunny_ipc.ply", "featuretype.ply", "bunny.ply"]
 PARTS = [("ec_turbine-A.stp", 0.01, 0.5), ("bug28366_fuselage.stp", 0.01, 0.5),
          ("ec_soapbox-A.stp", 0.01, 0.5), ("featuretype.STEP", 0.01, 0.5),
          ("ec_turbine-A.stp", 0.002, 0.3), ("bug28366_fuselage.stp", 0.002, 0.3),
-         ("ec_soapbox-A.stp", 0.002, 0.3), ("featuretype.STEP", 0.002, 0.3)]
+         ("ec_soapbox-A.stp", 0.002, 0.3), ("featuretype.STEP", 0.002, 0.3),
+         # CAD shapes of samples/occ; STL: no normals (estimated), as from a slicer
+         ("Ball.brep", 0.01, 0.5), ("wing.brep", 0.005, 0.4), ("shell1.brep", 0.01, 0.5),
+         ("ec_turbine-A.stp", 0.01, 0.5, "stl"), ("wing.brep", 0.01, 0.5, "stl")]
 QUICK = {"fuze.obj", "bunny_ipc.ply", "featuretype.ply", ("bug28366_fuselage.stp", 0.01),
          ("featuretype.STEP", 0.01)}
 
 
-def tessellation(tmp: str, part: str, rel: float, ang: float) -> str:
+def tessellation(tmp: str, part: str, rel: float, ang: float, fmt: str = "obj") -> str:
     sys.path.insert(0, ROOT)
     from lnsurf_cad.mesh import write_obj
     from lnsurf_cad.occ import tessellate
     from lnsurf_cad.occ.sampling import read_shape
 
-    mesh = tessellate(read_shape(os.path.join(REAL, part)), rel, ang)
-    path = os.path.join(tmp, f"{os.path.splitext(part)[0]}-{rel:g}.obj")
-    write_obj(path, mesh, keep_quads=False)
+    folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
+    mesh = tessellate(read_shape(os.path.join(folder, part)), rel, ang)
+    path = os.path.join(tmp, f"{os.path.splitext(part)[0]}-{rel:g}.{fmt}")
+    if fmt == "stl":
+        import trimesh
+
+        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
+    else:
+        write_obj(path, mesh, keep_quads=False)
     return path
 
 
@@ -102,11 +112,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         cases = [(m, os.path.join(REAL, m)) for m in MESHES
                  if not args.quick or m in QUICK]
-        for part, rel, ang in PARTS:
+        for part, rel, ang, *fmt in PARTS:
             if args.quick and (part, rel) not in QUICK:
                 continue
-            cases.append((f"{part} tessellated ({rel:g}, {ang:g} rad)",
-                          (part, rel, ang)))
+            cases.append((f"{part} tessellated ({rel:g}, {ang:g} rad)"
+                          + (f" as {fmt[0].upper()}" if fmt else ""), (part, rel, ang, *fmt)))
         if args.only:
             cases = [c for c in cases if any(k in c[0] for k in args.only)]
         for name, src in cases:
@@ -118,7 +128,9 @@ def main() -> None:
     if args.only and os.path.exists(OUT):  # merge into the table measured before
         new = {ln.split(" | ")[0]: ln for ln in lines[2:]}
         old = [ln for ln in open(OUT).read().splitlines() if ln.startswith("|")]
-        lines = [new.get(ln.split(" | ")[0], ln) for ln in old]
+        keys = {ln.split(" | ")[0] for ln in old}
+        lines = ([new.get(ln.split(" | ")[0], ln) for ln in old]
+                 + [ln for key, ln in new.items() if key not in keys])
     stamp = time.strftime("%Y-%m-%d")
     text = (f"# Real meshes through `lnsurf-cad interpolate` (default options)\n\n"
             f"Measured {stamp} on {platform.machine()}, {os.cpu_count()} cores, Python "
