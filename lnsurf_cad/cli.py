@@ -76,6 +76,10 @@ def _parser() -> argparse.ArgumentParser:
     ip.add_argument("--offset-tol", type=float, default=1e-6, metavar="REL",
                     help="tolerance of the approximated offset faces, relative to the model "
                     "size (default 1e-6); faces above it are counted in the summary")
+    ip.add_argument("--no-crease-blends", action="store_true",
+                    help="leave the offsets open along convex creases (default: a body "
+                    "'offset D crease blends' of rolling-ball faces, approximated within "
+                    "--offset-tol, fills each gap)")
     ip.add_argument("--summary-json", metavar="FILE",
                     help="also write the summary's figures as JSON to FILE")
     ip.add_argument("--no-repair", action="store_true",
@@ -232,6 +236,9 @@ def _interpolate(args) -> int:
         times["core"] = time.perf_counter() - t
         bodies, offsets = base_and_offsets(surface, args.offset, times,
                                            lambda: prog("offsets", 0.6))
+        blends = []
+        if args.method == "ln" and args.offset and not args.no_crease_blends:
+            blends = crease_blend_bodies(surface, args.offset, args.offset_tol, times)
         solids = []
         if args.solid:
             from .ln.thicken import steiner_volume, thick_solid_description
@@ -245,6 +252,7 @@ def _interpolate(args) -> int:
                                "volume": steiner_volume(surface, d)})
                 bodies.append(sd)
             times["solids"] = time.perf_counter() - t
+        bodies += [b.description for b in blends if b.description is not None]
         prog("OCCT shells", 0.7)
         from .occ import build_shell, write_step
 
@@ -282,10 +290,12 @@ def _interpolate(args) -> int:
     ex, gaps = exactness(surface, bodies, args.method)
     figs = None
     if args.method == "ln":
-        from .summary import offset_figures, surface_figures
+        from .summary import blend_figures, offset_figures, surface_figures
 
         figs = surface_figures(mesh, surface, ex)
         figs["offsets"] = [offset_figures(surface, o, args.offset_tol) for o in offsets]
+        for fo, b in zip(figs["offsets"], blends, strict=False):
+            fo.update(blend_figures(b, surface.bbox_diagonal()))
         figs["solids"] = solids
         figs["step"] = step_figures(args, bodies, surface.bbox_diagonal())
         figs["times"] = times
@@ -320,6 +330,18 @@ def base_and_offsets(surface, distances, times: dict, announce=None):
         bodies += [o[2] for o in offsets]
         times["offsets"] = time.perf_counter() - t
     return bodies, offsets
+
+
+def crease_blend_bodies(surface, distances, rel_tol: float, times: dict) -> list:
+    """The rolling-ball blends (:mod:`lnsurf_cad.ln.crease_blends`) of every offset, within
+    ``rel_tol`` × the model size; their time goes to ``times["crease blends"]``."""
+    from .ln.crease_blends import crease_blends
+
+    t = time.perf_counter()
+    size = surface.bbox_diagonal()
+    out = [crease_blends(surface, d, rel_tol * size) for d in distances]
+    times["crease blends"] = time.perf_counter() - t
+    return out
 
 
 def offset_bodies(surface, distances) -> list[tuple]:

@@ -133,6 +133,18 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
     }
 
 
+def blend_figures(blends, size: float) -> dict:
+    """Figures of the rolling-ball blends of one offset (:mod:`lnsurf_cad.ln.crease_blends`)."""
+    desc = blends.description
+    return {
+        "crease_blend_edges": int(len(blends.edges)),
+        "crease_blend_faces": 0 if desc is None else int(desc.n_faces),
+        "crease_blend_error": float(blends.max_error) / max(size, 1e-300),
+        "crease_blend_skipped": int(len(blends.skipped)),
+        "crease_blend_body": None if desc is None else desc.name,
+    }
+
+
 def _normal_changes(mesh, info: dict) -> dict:
     """How far the normals were moved for the edge curves (:mod:`lnsurf_cad.mesh.normal_fit`),
     in degrees over the mesh's vertices, and how many corners were set back afterwards."""
@@ -201,9 +213,17 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
                      "within |d|: global self-intersection, trim the tool-centre surface)")
         opened = (f"; {o['pieces']} pieces" if o["pieces"] > 1 else "")
         if o.get("crease_gap_edges"):
-            opened += (f"; open along {o['crease_gap_edges']} convex crease edge(s) (gap up to "
-                       f"{o['crease_gap_max']:.2g} x size: the rolling-ball surface of radius "
-                       "|d| is not built)")
+            n_gap, n_blend = o["crease_gap_edges"], o.get("crease_blend_edges", 0)
+            opened += (f"; {n_gap} convex crease edge(s) (gap up to {o['crease_gap_max']:.2g} "
+                       "x size)")
+            if n_blend:
+                opened += (f" filled by rolling-ball blends ({o['crease_blend_faces']} faces "
+                           f"in body '{o['crease_blend_body']}', approximated within "
+                           f"{o['crease_blend_error']:.1e} x size)")
+                if n_blend < n_gap:
+                    opened += f", {n_gap - n_blend} left open"
+            else:
+                opened += " left open"
         if o.get("crease_overlap_edges"):
             opened += (f"; crosses itself along {o['crease_overlap_edges']} concave crease "
                        "edge(s) (the two sides' offsets are not trimmed against each other)")

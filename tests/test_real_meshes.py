@@ -106,7 +106,13 @@ def test_real_input_gives_a_valid_g1_surface_and_offset(case, tmp_path, capsys):
     assert ex["g1_angle"] <= 1e-8  # across every edge that is not a crease
     assert ex["position_gap"] <= 1e-12
     shapes = dict(read_step(out))
-    assert set(shapes) == ({"base", f"offset {d:g}"} if with_offset else {"base"})
+    expected = {"base"}
+    if with_offset:
+        expected.add(f"offset {d:g}")
+        if figs["offsets"][0].get("crease_blend_faces"):  # rolling-ball blends at creases
+            expected.add(f"offset {d:g} crease blends")
+            assert figs["offsets"][0]["crease_blend_error"] <= 1e-6
+    assert set(shapes) == expected
     assert all(BRepCheck_Analyzer(sh).IsValid() for sh in shapes.values())
     # free edges only on the mesh's own boundary: no cracks (topologically: edges of the
     # shell with one face; an inserted vertex on a boundary edge adds one)

@@ -51,10 +51,45 @@ class CreaseOffsetGaps:
     max_angle: float
 
 
-def _side_normals(surface, t: np.ndarray, k: np.ndarray, reverse: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class CreaseSides:
+    """The two sides of every interior crease edge.
+
+    Attributes:
+        edges: (E,) crease edges (indices into ``surface.edges``) with two faces.
+        elements: (E, 2) the element on each side; sub_patches: (E, 2) the sub-patch of
+            that element whose outer edge lies on the crease; reverse: (E, 2) whether
+            that sub-patch runs from ``edges[e, 1]`` to ``edges[e, 0]``.
+    """
+
+    edges: np.ndarray
+    elements: np.ndarray
+    sub_patches: np.ndarray
+    reverse: np.ndarray
+
+
+def crease_sides(surface) -> CreaseSides:
+    """The sides of the crease edges of ``surface`` that have two faces."""
+    crease = np.nonzero(surface.crease_edges)[0]
+    fe = surface.face_edges
+    order = np.argsort(fe.ravel(), kind="stable")
+    counts = np.bincount(fe.ravel(), minlength=len(surface.edges))
+    start = np.cumsum(counts) - counts
+    crease = crease[counts[crease] == 2]  # (a crease on the boundary has one side)
+    c = np.stack([order[start[crease]], order[start[crease] + 1]], axis=1)
+    t, k = c // 3, c % 3
+    # sub-patch k runs from corner k+1 to k+2 of its element; along edges[e] or back
+    reverse = surface.faces[t, (k + 1) % 3] != surface.edges[crease, 0][:, None]
+    return CreaseSides(crease, t, k, reverse)
+
+
+def side_normals(surface, t: np.ndarray, k: np.ndarray, reverse: np.ndarray,
+                 samples: np.ndarray = _SAMPLES) -> np.ndarray:
     """Surface normals (E, S, 3) of elements t along their outer edge k (sub-patch k),
-    at the edge parameters _SAMPLES from ``edges[e, 0]`` (reversed where ``reverse``)."""
-    s = np.where(reverse[:, None], 1.0 - _SAMPLES[None], _SAMPLES[None])  # (E, S)
+    at the edge parameters ``samples`` ((S,) for all, or (E, S)) from ``edges[e, 0]``
+    (reversed where ``reverse``)."""
+    samples = np.atleast_2d(np.asarray(samples, float))  # (S,) shared, or (E, S) per edge
+    s = np.where(reverse[:, None], 1.0 - samples, samples)  # (E, S)
     rst = np.stack([1.0 - s, s, np.zeros_like(s)], axis=-1)  # sub-patch corners r -> s
     from ..bernstein import derivative_matrices, tri_basis
 
@@ -67,36 +102,30 @@ def _side_normals(surface, t: np.ndarray, k: np.ndarray, reverse: np.ndarray) ->
     return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
 
 
+def crease_points(surface, edges: np.ndarray, samples: np.ndarray = _SAMPLES) -> np.ndarray:
+    """Points (E, S, 3) of the crease curves of ``edges`` at ``samples``."""
+    from ..bernstein import bernstein_1d
+
+    return np.einsum("si,eid->esd", bernstein_1d(3, tuple(np.asarray(samples, float))),
+                     surface.edge_cubics[edges])
+
+
 def crease_offset_gaps(surface, distance: float) -> CreaseOffsetGaps:
     """Gaps and overlaps of the offset at ``distance`` along the crease edges of an
     :class:`~lnsurf_cad.ln.surface.LNSurface`."""
     d = float(distance)
-    crease = np.nonzero(surface.crease_edges)[0]
     empty = np.zeros(0, np.int64)
-    if len(crease) == 0 or d == 0.0:
+    sides = crease_sides(surface)
+    if len(sides.edges) == 0 or d == 0.0:
         return CreaseOffsetGaps(d, empty, empty, 0.0, 0.0)
-    fe = surface.face_edges
-    order = np.argsort(fe.ravel(), kind="stable")
-    counts = np.bincount(fe.ravel(), minlength=len(surface.edges))
-    start = np.cumsum(counts) - counts
-    crease = crease[counts[crease] == 2]  # (a crease on the boundary has one side)
-    if len(crease) == 0:
-        return CreaseOffsetGaps(d, empty, empty, 0.0, 0.0)
-    c1, c2 = order[start[crease]], order[start[crease] + 1]
-    t1, k1, t2, k2 = c1 // 3, c1 % 3, c2 // 3, c2 % 3
-    # sub-patch k runs from corner k+1 to k+2 of its element; along edges[e] or back
-    v0 = surface.edges[crease, 0]
-    rev1 = surface.faces[t1, (k1 + 1) % 3] != v0
-    rev2 = surface.faces[t2, (k2 + 1) % 3] != v0
-    nA = _side_normals(surface, t1, k1, rev1)
-    nB = _side_normals(surface, t2, k2, rev2)
+    crease = sides.edges
+    t1, t2 = sides.elements[:, 0], sides.elements[:, 1]
+    nA = side_normals(surface, t1, sides.sub_patches[:, 0], sides.reverse[:, 0])
+    nB = side_normals(surface, t2, sides.sub_patches[:, 1], sides.reverse[:, 1])
     cos = np.clip(np.einsum("esd,esd->es", nA, nB), -1.0, 1.0)
     theta = np.arccos(cos).max(axis=1)  # (E,)
-    # a point of each side: its element's vertex mean; the edge's midpoint on y
-    from ..bernstein import bernstein_1d
-
-    y = np.einsum("si,eid->esd", bernstein_1d(3, tuple(_SAMPLES)),
-                  surface.edge_cubics[crease])  # (E, S, 3) on the crease curve
+    # a point of each side: its element's vertex mean
+    y = crease_points(surface, crease)
     cB = surface.vertices[surface.faces[t2]].mean(axis=1)
     cA = surface.vertices[surface.faces[t1]].mean(axis=1)
     bend = (np.einsum("esd,esd->es", nA, cB[:, None] - y)

@@ -26,7 +26,7 @@ def is_mesh(path) -> bool:
 def run(args, out_path, times, prog) -> int:
     """Handler of ``convert`` for a mesh input."""
     from .. import read_mesh
-    from ..cli import base_and_offsets
+    from ..cli import base_and_offsets, crease_blend_bodies
     from ..occ import build_shell
     from ..step_writer import write_step_native
     from .pipeline import convert_mesh
@@ -41,6 +41,9 @@ def run(args, out_path, times, prog) -> int:
     times["scan"] = time.perf_counter() - t
     bodies, offsets = base_and_offsets(res.surface, args.offset, times,
                                        lambda: prog("offsets", 0.7))
+    # rolling-ball blends along the kept creases, within 1e-6 x size of the exact ones
+    blends = crease_blend_bodies(res.surface, args.offset, 1e-6, times) if args.offset else []
+    bodies += [b.description for b in blends if b.description is not None]
     prog("OCCT shells", 0.8)
     t = time.perf_counter()
     for b in bodies:  # topology checked by OCCT (the STEP is written from the same data)
@@ -53,7 +56,7 @@ def run(args, out_path, times, prog) -> int:
     times["step"] = time.perf_counter() - t
     prog.close()
     if not args.quiet:
-        summary(args, res, offsets, out_path, times, sys.stdout)
+        summary(args, res, offsets, out_path, times, sys.stdout, blends)
     if not res.within_tolerance:
         worst = max(res.to_surface, res.to_scan)
         print(f"lnsurf-cad: not within --tol {args.tol:g}: deviation {worst:.3g} after "
@@ -62,7 +65,7 @@ def run(args, out_path, times, prog) -> int:
     return 0
 
 
-def summary(args, res, offsets, out_path, times, o) -> None:
+def summary(args, res, offsets, out_path, times, o, blends=()) -> None:
     """The summary lines of a scan conversion."""
     s = res.surface
     size = max(s.bbox_diagonal(), 1e-300)
@@ -98,9 +101,15 @@ def summary(args, res, offsets, out_path, times, o) -> None:
               file=o)
     print(f"  offsets     exact rational on {100 * exact:.1f} % of the area (the rest: "
           "fallback elements, approximated)", file=o)
-    for d, _off, _desc, err, si in offsets:
+    blends = list(blends) + [None] * (len(offsets) - len(blends))
+    for (d, _off, _desc, err, si), b in zip(offsets, blends, strict=True):
         warn = f", WARNING: singular/self-intersecting at {len(si)} element(s)" if len(si) else ""
-        print(f"  offset {d:<+8g} forward error {err:.1e} x size{warn}", file=o)
+        fill = ""
+        if b is not None and b.description is not None:
+            fill = (f"; rolling-ball blends on {len(b.edges)} convex crease edge(s) (body "
+                    f"'{b.description.name}', approximated within {b.max_error / size:.1e} "
+                    "x size)")
+        print(f"  offset {d:<+8g} forward error {err:.1e} x size{fill}{warn}", file=o)
     for k, r in enumerate(res.rounds):
         what = r.failure or (f"deviation {r.to_surface:.3g} / {r.to_scan:.3g}")
         print(f"  round {k + 1:<5d} {r.triangles} triangles, {r.elements} elements: {what} "
