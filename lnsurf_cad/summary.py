@@ -141,6 +141,8 @@ def blend_figures(blends, size: float) -> dict:
         "crease_blend_faces": 0 if desc is None else int(desc.n_faces),
         "crease_blend_error": float(blends.max_error) / max(size, 1e-300),
         "crease_blend_skipped": int(len(blends.skipped)),
+        "crease_blend_corners": int(blends.corners),
+        "crease_blend_open_corners": int(blends.open_corners),
         "crease_blend_body": None if desc is None else desc.name,
     }
 
@@ -222,6 +224,11 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
                            f"{o['crease_blend_error']:.1e} x size)")
                 if n_blend < n_gap:
                     opened += f", {n_gap - n_blend} left open"
+                if o.get("crease_blend_corners"):
+                    opened += (f", {o['crease_blend_corners']} corner(s) closed by sphere "
+                               "pieces")
+                if o.get("crease_blend_open_corners"):
+                    opened += f", {o['crease_blend_open_corners']} corner(s) left open"
             else:
                 opened += " left open"
         if o.get("crease_overlap_edges"):

@@ -166,8 +166,23 @@ def test_rolling_ball_blends_fill_the_convex_creases(make, seed):
         assert blends.max_error <= 1e-6 * size
         shell = build_shell(blends.description)
         assert BRepCheck_Analyzer(shell).IsValid()
-        inner, rims = _face_samples(shell)
+        inner, _ = _face_samples(shell)  # blends and corner pieces
         dist = _distances(inner, base)
         assert np.abs(dist - abs(d)).max() <= blends.max_error + 1e-9 * size
+        # the blends' long boundaries (not the corner pieces') lie on the offset
+        from dataclasses import replace
+
+        from lnsurf_cad.faces import compact
+
+        strip = compact(replace(blends.description, blocks=blends.description.blocks[:1],
+                                edge_degenerate=None))
+        _, rims = _face_samples(build_shell(strip))
         offset = build_shell(surface.offset(d).to_shell_description("offset"))
         assert _distances(rims, offset).max() <= blends.max_error + 1e-9 * size
+        if make is _box:  # eight corners, each a sphere piece: the blends close up
+            assert blends.corners == 8 and blends.open_corners == 0
+            uses = np.bincount(np.concatenate(
+                [b.loop_edges.ravel() for b in blends.description.blocks]))
+            arcs = uses[uses > 0]
+            assert len(blends.description.boundary_edges) == 24  # the 12 blends' long sides
+            assert (arcs <= 2).all()

@@ -55,6 +55,9 @@ class CreaseBlends:
         max_error: largest measured distance of a blend from the exact rolling-ball
             surface (model units).
         pieces: (len(edges),) faces per blended edge.
+        corners: vertices where three or more blends meet, closed by sphere pieces;
+        open_corners: such vertices left open (above the tolerance, or not one cycle of
+            convex creases around the vertex).
     """
 
     description: ShellDescription | None
@@ -62,6 +65,8 @@ class CreaseBlends:
     skipped: np.ndarray
     max_error: float
     pieces: np.ndarray
+    corners: int = 0
+    open_corners: int = 0
 
 
 def _arc_rows(y, a, b, d):
@@ -201,9 +206,12 @@ def crease_blends(surface, distance: float, tol: float, name: str = "") -> Creas
     if not done:
         return CreaseBlends(None, empty, skipped, 0.0, empty)
     done.sort()
-    desc = _description(surface, rows, done, name or f"offset {d:g} crease blends")
+    desc, corners = _description(surface, rows, done, name or f"offset {d:g} crease blends",
+                                 tol)
     return CreaseBlends(desc, rows.edges[[x[0] for x in done]], skipped,
-                        max(x[3] for x in done), np.array([len(x[2]) for x in done], np.int64))
+                        max([x[3] for x in done] + [corners.max_error]),
+                        np.array([len(x[2]) for x in done], np.int64),
+                        corners.filled, corners.open)
 
 
 def _elevate_h(H, degree):
@@ -213,7 +221,7 @@ def _elevate_h(H, degree):
     return H
 
 
-def _description(surface, rows, pieces, name) -> ShellDescription:
+def _description(surface, rows, pieces, name, tol):
     """The blends as one shell description: per piece a rational (DEGREE, 2) face with
     its two long boundaries (the fitted offset curves) and two arcs; the arcs at the
     crease vertices are keyed by (vertex, the two wedges) so that neighbours share them."""
@@ -225,6 +233,8 @@ def _description(surface, rows, pieces, name) -> ShellDescription:
 
     def vertex(key, p):
         if key not in vkey:
+            if p is None:
+                raise KeyError(key)
             vkey[key] = len(verts)
             verts.append(p)
         return vkey[key]
@@ -235,10 +245,14 @@ def _description(surface, rows, pieces, name) -> ShellDescription:
         return len(edges_v) - 1
 
     polesF, weightsF, loops, fwd, element = [], [], [], [], []
+    wedge_normal: dict = {}  # (vertex, wedge) -> unit normal of that side at the vertex
     for i, cuts, coefs, _err in pieces:
         e = int(rows.edges[i])
         end_wedges = rows.end_wedges[i]  # (side, end)
         v0, v1 = (int(x) for x in surface.edges[e])
+        for side in (0, 1):
+            for end, v in ((0, v0), (1, v1)):
+                wedge_normal[(v, int(end_wedges[side][end]))] = rows.end_normals[i, side, end]
         for j, coef in enumerate(coefs):
             # the four corners: side A / B at both ends of the piece
             at = []
@@ -268,24 +282,165 @@ def _description(surface, rows, pieces, name) -> ShellDescription:
             polesF.append(H[..., :3] / H[..., 3:])
             weightsF.append(H[..., 3])
             element.append(e)
-    poles = np.array(polesF)
-    weights = np.array(weightsF)
-    uv = np.array([[[0, 0], [1, 0]], [[1, 0], [1, 1]], [[0, 1], [1, 1]], [[0, 0], [0, 1]]],
-                  float)
-    pc = np.broadcast_to(uv, (len(loops), 4, 2, 2)).copy()
-    # an arc used against its own direction runs the other way in (u, v) as well
-    for f, (fl1, fl0) in enumerate(zip([x[1] for x in fwd], [not x[3] for x in fwd],
-                                       strict=True)):
-        if not fl1:
-            pc[f, 1] = pc[f, 1, ::-1]
-        if not fl0:
-            pc[f, 3] = pc[f, 3, ::-1]
-    block = FaceBlock(layout=BSplineLayout.bezier(n, 2), poles=poles, weights=weights,
-                      loop_edges=np.array(loops, np.int64), loop_forward=np.array(fwd, bool),
-                      pcurve_uv=pc, element=np.array(element, np.int64))
+    blocks = [_block(polesF, weightsF, loops, fwd, element)]
+    corners = _Corners(surface.vertices, rows.d, tol, vertex, add_edge, arc_key, wedge_normal)
+    corner_block = corners.build()
+    if corner_block is not None:
+        blocks.append(corner_block)
     eh = np.array(edges_h)
-    uses = np.bincount(block.loop_edges.ravel(), minlength=len(eh))
-    return ShellDescription(
+    degenerate = np.zeros(len(eh), bool)
+    degenerate[corners.degenerate] = True
+    uses = np.bincount(np.concatenate([b.loop_edges.ravel() for b in blocks]),
+                       minlength=len(eh))
+    desc = ShellDescription(
         name=name, vertices=np.array(verts, float), edge_vertices=np.array(edges_v, np.int64),
-        edge_poles=eh[..., :3] / eh[..., 3:], edge_weights=eh[..., 3], blocks=(block,),
-        boundary_edges=np.nonzero(uses == 1)[0])
+        edge_poles=eh[..., :3] / eh[..., 3:], edge_weights=eh[..., 3], blocks=tuple(blocks),
+        boundary_edges=np.nonzero((uses == 1) & ~degenerate)[0],
+        edge_degenerate=degenerate if degenerate.any() else None)
+    return desc, corners
+
+
+_UV = np.array([[[0, 0], [1, 0]], [[1, 0], [1, 1]], [[0, 1], [1, 1]], [[0, 0], [0, 1]]], float)
+
+
+def _block(polesF, weightsF, loops, fwd, element) -> FaceBlock:
+    """A block of rational (DEGREE, 2) faces with loops (v=0 row, u=1 side, v=1 row back,
+    u=0 side back); an edge used against its own direction gets its pcurve reversed."""
+    fwd = np.array(fwd, bool)
+    pc = np.broadcast_to(_UV, (len(loops), 4, 2, 2)).copy()
+    for m, runs_along in ((1, True), (3, False)):  # the two sides in v
+        flip = fwd[:, m] != runs_along
+        pc[flip, m] = pc[flip, m, ::-1]
+    return FaceBlock(layout=BSplineLayout.bezier(DEGREE, 2), poles=np.array(polesF),
+                     weights=np.array(weightsF), loop_edges=np.array(loops, np.int64),
+                     loop_forward=fwd, pcurve_uv=pc, element=np.array(element, np.int64))
+
+
+class _Corners:
+    """Sphere pieces v + d·(spherical polygon of the sides' normals) where the blends of
+    three or more convex creases meet at a vertex v.
+
+    The polygon is cut into a fan of triangles (n_a, n_b, n_c), counter-clockwise seen
+    from outside.  Each is a rational (DEGREE, 2) face collapsed at n_c: for every u the
+    great arc from q(u) (the standard arc n_a → n_b, shared with the blend) to n_c, whose
+    homogeneous rows are W(u)·(q̂, 1), W(u)·cos(ψ/2)·(m, 1), W(u)·(n_c, 1) (ψ the angle
+    from q̂ to n_c, m the arc's middle control point).  The first and last are
+    polynomial; the middle is fitted like the blends' rows, exact at u = 0 and 1 (so
+    the two other sides are the exact arcs n_a → n_c and n_b → n_c).  Its error is
+    measured as the distance from the sphere; a corner above the tolerance stays open."""
+
+    def __init__(self, V, d, tol, vertex, add_edge, arc_key, wedge_normal):
+        self.V, self.d, self.tol = V, d, tol
+        self.vertex, self.add_edge, self.arc_key = vertex, add_edge, arc_key
+        self.wedge_normal = wedge_normal
+        self.degenerate: list[int] = []
+        self.filled = self.open = 0
+        self.max_error = 0.0
+
+    def _cycles(self):
+        """(vertex, [wedges in cycle order]) where the arcs at a vertex form one cycle of
+        three or more wedges."""
+        at: dict = {}
+        for (ka, kb) in self.arc_key:
+            if ka[0] == kb[0] == "vw" and ka[1] == kb[1]:
+                at.setdefault(ka[1], []).append((ka[2], kb[2]))
+        for v, pairs in sorted(at.items()):
+            nb: dict = {}
+            for a, b in pairs:
+                nb.setdefault(a, []).append(b)
+                nb.setdefault(b, []).append(a)
+            if len(nb) < 3:
+                continue
+            if any(len(x) != 2 for x in nb.values()):
+                self.open += 1
+                continue
+            start = min(nb)
+            cyc, prev = [start], None
+            while True:
+                nxt = [w for w in nb[cyc[-1]] if w != prev][0]
+                if nxt == start:
+                    break
+                prev = cyc[-1]
+                cyc.append(nxt)
+            if len(cyc) != len(nb):
+                self.open += 1
+                continue
+            yield v, cyc
+
+    def _arc_edge(self, v, wa, wb):
+        """Edge of the standard arc between the sides wa and wb at v, and whether it runs
+        from wa to wb."""
+        ka, kb = ("vw", v, wa), ("vw", v, wb)
+        key = tuple(sorted((ka, kb)))
+        if key not in self.arc_key:
+            pa = self.vertex(ka, self.V[v] + self.d * self.wedge_normal[(v, wa)])
+            pb = self.vertex(kb, self.V[v] + self.d * self.wedge_normal[(v, wb)])
+            rows = _arc_rows(self.V[v], self.wedge_normal[(v, wa)],
+                             self.wedge_normal[(v, wb)], self.d)
+            self.arc_key[key] = (self.add_edge(pa, pb, rows), pa)
+        e, start = self.arc_key[key]
+        return e, start == self.vkey(ka)
+
+    def vkey(self, key):
+        return self.vertex(key, None)
+
+    def _triangle(self, v, a, b, c):
+        """Homogeneous rows (DEGREE+1, 3, 4) of the corner triangle and its error."""
+        na, nb, nc = (self.wedge_normal[(v, w)] for w in (a, b, c))
+        arc = _elevate_h(_arc_rows(np.zeros(3), na, nb, 1.0), DEGREE)  # sphere (X, W)
+
+        def middle(u):
+            h = np.einsum("si,ik->sk", bernstein_1d(DEGREE, tuple(u)), arc)
+            X, W = h[:, :3], h[:, 3]
+            q = X / W[:, None]
+            cq = np.clip(q @ nc, -1.0, 1.0)
+            cw = W * np.sqrt((1.0 + cq) / 2.0)
+            return np.concatenate([cw[:, None] * (q + nc) / (1.0 + cq)[:, None],
+                                   cw[:, None]], axis=1)
+
+        ends = middle(np.array([0.0, 1.0]))[None, None, :, None, :]  # (1, 1, 2, 1, 4)
+        H_in = middle(_fit_params())[None, None, :, None, :]
+        mid = _fit(np.repeat(ends, 3, axis=3), np.repeat(H_in, 3, axis=3))[0, 0, :, 0]
+        sphere = np.stack([arc, mid, arc[:, 3:] * np.r_[nc, 1.0]], axis=1)  # (n+1, 3, 4)
+        # onto the ball of radius d around v: (Y, w) -> (w·v + d·Y, w)
+        H = np.concatenate([sphere[..., 3:] * self.V[v] + self.d * sphere[..., :3],
+                            sphere[..., 3:]], axis=-1)
+        uc, th = np.linspace(0.0, 1.0, _CHECK[0]), np.linspace(0.0, 1.0, _CHECK[1])
+        pts = _eval_rows(np.einsum("si,irk->srk", bernstein_1d(DEGREE, tuple(uc)), H), th)
+        err = float(np.abs(np.linalg.norm(pts - self.V[v], axis=-1) - abs(self.d)).max())
+        return H, err
+
+    def build(self) -> FaceBlock | None:
+        polesF, weightsF, loops, fwd, element = [], [], [], [], []
+        for v, cyc in self._cycles():
+            n = [self.wedge_normal[(v, w)] for w in cyc]
+            # counter-clockwise seen from outside: the fan's first triangle decides
+            if np.linalg.det(np.array([n[0], n[1], n[2]])) < 0:
+                cyc = [cyc[0]] + cyc[:0:-1]
+            tris = [(cyc[0], cyc[i], cyc[i + 1]) for i in range(1, len(cyc) - 1)]
+            made = [self._triangle(v, *t) for t in tris]
+            err = max(m[1] for m in made)
+            if err > self.tol:
+                self.open += 1
+                continue
+            self.filled += 1
+            self.max_error = max(self.max_error, err)
+            for (a, b, c), (H, _e) in zip(tris, made, strict=True):
+                ab, f_ab = self._arc_edge(v, a, b)
+                bc, f_bc = self._arc_edge(v, b, c)
+                ac, f_ac = self._arc_edge(v, a, c)
+                pc_ = self.vkey(("vw", v, c))
+                self.degenerate.append(self.add_edge(pc_, pc_, np.repeat(
+                    np.r_[self.V[v] + self.d * self.wedge_normal[(v, c)], 1.0][None], 3, 0)))
+                loops.append((ab, bc, self.degenerate[-1], ac))
+                fwd.append((f_ab, f_bc, False, not f_ac))
+                polesF.append(H[..., :3] / H[..., 3:])
+                weightsF.append(H[..., 3])
+                element.append(v)
+        if not loops:
+            return None
+        blk = _block(polesF, weightsF, loops, fwd, element)
+        # the v=0 row runs along its edge only when that arc runs from a to b
+        flip = ~blk.loop_forward[:, 0]
+        blk.pcurve_uv[flip, 0] = blk.pcurve_uv[flip, 0, ::-1]
+        return blk
