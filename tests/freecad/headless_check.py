@@ -135,6 +135,53 @@ def check_thicken(R, base):
     return th
 
 
+def _box_obj(path, size=(2.0, 1.0, 0.5)):
+    """A box with one normal per face corner (a CAD export): 12 convex creases."""
+    a, b, c = size
+    quads = [((0, 0, -1), [(0, 0, 0), (0, b, 0), (a, b, 0), (a, 0, 0)]),
+             ((0, 0, 1), [(0, 0, c), (a, 0, c), (a, b, c), (0, b, c)]),
+             ((0, -1, 0), [(0, 0, 0), (a, 0, 0), (a, 0, c), (0, 0, c)]),
+             ((0, 1, 0), [(0, b, 0), (0, b, c), (a, b, c), (a, b, 0)]),
+             ((-1, 0, 0), [(0, 0, 0), (0, 0, c), (0, b, c), (0, b, 0)]),
+             ((1, 0, 0), [(a, 0, 0), (a, b, 0), (a, b, c), (a, 0, c)])]
+    v, n = [], []
+    for nrm, q in quads:
+        for tri in ((q[0], q[1], q[2]), (q[0], q[2], q[3])):
+            v += tri
+            n += [nrm] * 3
+    v, n = np.array(v, float), np.array(n, float)
+    C.write_obj(path, v, np.arange(len(v)).reshape(-1, 3), n)
+
+
+def check_crease_blends(R, features, export, doc):
+    """An offset of a box: the gaps along its 12 convex creases are filled by rolling-ball
+    blends and its 8 corners by sphere pieces, in the feature's Shape and in the STEP."""
+    path = os.path.join(TMP, "box.obj")
+    _box_obj(path)
+    base = features.makeLNSurface(source_file=path, doc=doc, name="Box")
+    off = features.makeLNOffset(base, 0.2, name="BoxOffset")
+    shape = off.Shape
+    info = {"valid": off.isValid(), "shape_valid": shape.isValid(), "shells": len(shape.Shells),
+            "BlendFaces": off.BlendFaces, "BlendError": off.BlendError, "Status": off.Status}
+    info["distance_error"], _ = C.offset_distance_error(shape, base.Shape, 0.2)
+    step = os.path.join(TMP, "box_offset.step")
+    export.export_step([off], step)
+    with open(step) as fh:
+        info["step_has_blends"] = f"{off.Label} crease blends" in fh.read()
+    R["crease_blends"] = info
+    if not (info["valid"] and info["shape_valid"] and info["BlendFaces"] == 20
+            and info["BlendError"] <= 1e-9 and "rolling-ball blends on 12" in off.Status
+            and info["distance_error"] <= 1e-9 and info["step_has_blends"]):
+        R.fail(f"crease blends: {info}")
+    off.CreaseBlends = False
+    doc.recompute()
+    # the offset alone: one shell per side of the box (open along its creases)
+    if off.BlendFaces != 0 or len(off.Shape.Shells) != info["shells"] - 1:
+        R.fail(f"CreaseBlends = False still blends: {len(off.Shape.Shells)} shells")
+    for o in (off, base):
+        doc.removeObject(o.Name)
+
+
 def check_offsets(R, features, base, v):
     info = {"available": OFFSET_AVAILABLE}
     R["offset"] = info
@@ -547,6 +594,9 @@ def main(R):
     check_placement(R, features, doc)
     R.step("check_offsets")
     offsets = check_offsets(R, features, from_file, v)
+    if OFFSET_AVAILABLE:
+        R.step("check_crease_blends")
+        check_crease_blends(R, features, export, doc)
     R.step("check_thicken")
     thick = check_thicken(R, from_file)
     R.step("check_linnor")

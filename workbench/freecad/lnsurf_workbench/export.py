@@ -86,8 +86,17 @@ def _descriptions(objs):
         if is_ln_surface(obj):
             out.append(obj.Proxy.ln_surface(obj).to_shell_description(obj.Label))
         elif is_ln_offset(obj) and obj.Base is not None and is_ln_surface(obj.Base):
-            off = obj.Base.Proxy.offset_family(obj.Base).at(float(obj.Distance.Value))
+            d = float(obj.Distance.Value)
+            off = obj.Base.Proxy.offset_family(obj.Base).at(d)
             out.append(off.to_shell_description(obj.Label))
+            if getattr(obj, "CreaseBlends", True):
+                from .features import crease_blends_of
+
+                b = crease_blends_of(obj.Base, d)
+                if b is not None:
+                    from dataclasses import replace
+
+                    out.append(replace(b.description, name=f"{obj.Label} crease blends"))
         elif is_ln_thicken(obj) and obj.Base is not None and is_ln_surface(obj.Base):
             surface = obj.Base.Proxy.ln_surface(obj.Base)
             out.append(surface.thicken(float(obj.Thickness.Value), name=obj.Label))

@@ -453,7 +453,7 @@ class LNOffset(OnLNSurface):
     """Proxy of the exact offset feature (``Part::FeaturePython``)."""
 
     TYPE = "LNSurf::Offset"
-    MEASURED = ("Faces", "SelfIntersections", "Status")
+    MEASURED = ("Faces", "SelfIntersections", "Status", "BlendFaces")
 
     def _add_properties(self, obj) -> None:
         _add(obj, "App::PropertyLink", "Base", "Offset", "LN surface feature to offset")
@@ -469,6 +469,14 @@ class LNOffset(OnLNSurface):
              "curvature radius): 0 for a clean offset", _MEASURED)
         _add(obj, "App::PropertyString", "Status", "Measured", "notes, or the error",
              _MEASURED)
+        if _add(obj, "App::PropertyBool", "CreaseBlends", "Offset",
+                "fill the gaps the offset leaves along convex creases with rolling-ball "
+                "blends (approximated within 1e-6 x size, measured; part of this Shape)"):
+            obj.CreaseBlends = True
+        _add(obj, "App::PropertyInteger", "BlendFaces", "Measured",
+             "rolling-ball blend and corner faces along the convex creases", _MEASURED)
+        _add_measured(obj, "BlendError", "largest distance of a blend from the exact "
+                      "rolling-ball surface / model size")
         _set_read_only(obj, self.MEASURED)
 
     def execute(self, obj):
@@ -484,9 +492,20 @@ class LNOffset(OnLNSurface):
             error = str(exc)
         if error is not None:  # outside the except block (see _raise_reported)
             _fail(obj, error)
+        status = [f"ok; exact offset at {distance:g} mm"]
+        blends = crease_blend_shape(base, distance) if getattr(obj, "CreaseBlends", True) \
+            else None
+        obj.BlendFaces = 0
+        if blends is not None:
+            bshape, b = blends
+            shape = Part.makeCompound([shape, bshape])
+            obj.BlendFaces = b.description.n_faces
+            set_measured(obj, "BlendError", b.max_error / base.Proxy.ln_surface(base)
+                         .bbox_diagonal(), "× size")
+            status.append(f"rolling-ball blends on {len(b.edges)} convex crease edge(s) "
+                          f"({b.description.n_faces} faces, approximated)")
         obj.Shape = shape
         obj.Faces = desc.n_faces
-        status = [f"ok; exact offset at {distance:g} mm"]
         try:
             from lnsurf_cad.ln.offset import forward_error
 
@@ -594,6 +613,26 @@ def makeLNSurface(mesh=None, source_file: str = "", normals: str | None = None,
     if recompute:
         doc.recompute()
     return obj
+
+
+def crease_blends_of(base, distance: float):
+    """The rolling-ball blends (:mod:`lnsurf_cad.ln.crease_blends`) of the offset of the LN
+    surface feature ``base`` at ``distance``, within 1e-6 × its size, or None."""
+    try:
+        from lnsurf_cad.ln.crease_blends import crease_blends
+    except ImportError:
+        return None
+    surface = base.Proxy.ln_surface(base)
+    b = crease_blends(surface, distance, 1e-6 * surface.bbox_diagonal())
+    return b if b.description is not None else None
+
+
+def crease_blend_shape(base, distance: float):
+    """(FreeCAD shell of the blends, the blends) or None where there are none."""
+    b = crease_blends_of(base, distance)
+    if b is None:
+        return None
+    return part_builder.shape_from_description(b.description, solid=False), b
 
 
 def makeLNOffset(base, distance: float = DEFAULT_OFFSET, doc=None, name: str = "LNOffset",
