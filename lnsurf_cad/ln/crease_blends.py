@@ -184,8 +184,8 @@ def crease_blends(surface, distance: float, tol: float, name: str = "") -> Creas
     """Rolling-ball blends of the offset at ``distance`` along the convex creases of
     ``surface``, each within ``tol`` (model units) of the exact rolling-ball surface."""
     d = float(distance)
-    gaps = crease_offset_gaps(surface, d)
     sides = crease_sides(surface)
+    gaps = crease_offset_gaps(surface, d, sides)
     convex = np.isin(sides.edges, gaps.gap_edges)
     empty = np.zeros(0, np.int64)
     if not convex.any():

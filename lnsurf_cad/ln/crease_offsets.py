@@ -110,12 +110,15 @@ def crease_points(surface, edges: np.ndarray, samples: np.ndarray = _SAMPLES) ->
                      surface.edge_cubics[edges])
 
 
-def crease_offset_gaps(surface, distance: float) -> CreaseOffsetGaps:
+def crease_offset_gaps(surface, distance: float,
+                       sides: CreaseSides | None = None) -> CreaseOffsetGaps:
     """Gaps and overlaps of the offset at ``distance`` along the crease edges of an
-    :class:`~lnsurf_cad.ln.surface.LNSurface`."""
+    :class:`~lnsurf_cad.ln.surface.LNSurface` (``sides``: its :func:`crease_sides`, if
+    already found)."""
     d = float(distance)
     empty = np.zeros(0, np.int64)
-    sides = crease_sides(surface)
+    if sides is None:
+        sides = crease_sides(surface)
     if len(sides.edges) == 0 or d == 0.0:
         return CreaseOffsetGaps(d, empty, empty, 0.0, 0.0)
     crease = sides.edges

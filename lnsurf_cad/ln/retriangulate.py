@@ -18,30 +18,18 @@ from __future__ import annotations
 
 import numpy as np
 
-#: a cap: a triangle with a corner above this (degrees)
-KNOT_CAP_ANGLE = 170.0
+#: a cap: a triangle with a corner above CAP_ANGLE (:func:`lnsurf_cad.mesh.slivers.cap_faces`)
 #: the corner normals of a knot (with its ring of faces) are all within this angle
 #: (degrees) of their mean
 SMOOTH_ANGLE = 15.0
 MAX_RINGS = 3  # rings of faces around the bad ones, at most
 
 
-def _angles(vertices, faces):
-    p = vertices[faces]
-    out = []
-    for k in range(3):
-        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
-        out.append(np.arctan2(np.linalg.norm(np.cross(a, b), axis=1),
-                              np.einsum("fd,fd->f", a, b)))
-    return np.degrees(np.stack(out, axis=1))
-
-
 def knot_faces(vertices, faces) -> np.ndarray:
     """(F,) bool: faces folded over their neighbours, and caps."""
-    from ..mesh.slivers import fold_over_faces
+    from ..mesh.slivers import cap_faces, fold_over_faces
 
-    return fold_over_faces(vertices, faces) | (_angles(vertices, faces).max(axis=1)
-                                               > KNOT_CAP_ANGLE)
+    return fold_over_faces(vertices, faces) | cap_faces(vertices, faces)
 
 
 def retriangulate_knots(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.ndarray,

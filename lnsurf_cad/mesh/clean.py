@@ -494,8 +494,7 @@ def _creases(st: _Cleaning, estimated: bool, crease_angle: float, smooth_angle: 
 def _crease_note(st: _Cleaning, estimated: bool, crease_angle: float) -> None:
     """The creases that are left, in one note."""
     faces = st.faces
-    w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
-    w_vertex[st.wedge.ravel()] = faces.ravel()
+    w_vertex = _wedge_vertices(st)
     per_vertex = np.bincount(w_vertex, minlength=len(st.vertices))
     n_crease_v = int(np.count_nonzero(per_vertex > 1))
     if n_crease_v:
@@ -524,8 +523,7 @@ def _smooth_kinked_creases(st: _Cleaning) -> None:
         ce = edges[crease]
         V = len(st.vertices)
         deg = np.bincount(ce.ravel(), minlength=V)
-        w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
-        w_vertex[st.wedge.ravel()] = faces.ravel()
+        w_vertex = _wedge_vertices(st)
         sides = np.bincount(w_vertex, minlength=V)
         cand = np.nonzero((deg == 2) & (sides == 2))[0]
         # ... and sides made of one face alone whose corner is wider than 120°: a cap
@@ -604,6 +602,23 @@ def crease_edge_mask(faces: np.ndarray, wedge: np.ndarray) -> np.ndarray:
     return out
 
 
+def _wedge_vertices(st: _Cleaning) -> np.ndarray:
+    """(W,) the vertex of every wedge."""
+    w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
+    w_vertex[st.wedge.ravel()] = st.faces.ravel()
+    return w_vertex
+
+
+def _judging_faces(st: _Cleaning) -> np.ndarray:
+    """(F,) bool: the faces whose normal may judge the given normals at their corners --
+    not fold-over slivers (the anomaly there is the face, as BRepMesh leaves them at the
+    collapsed corners of CAD faces) and not caps (their nearly collinear corners leave
+    their normal to rounding, and their wide corner would outweigh the other faces)."""
+    from .slivers import cap_faces, fold_over_faces
+
+    return ~fold_over_faces(st.vertices, st.faces) & ~cap_faces(st.vertices, st.faces)
+
+
 def _face_normals(st: _Cleaning) -> np.ndarray:
     """(F, 3) unit normals of the faces (orientation of the corner order)."""
     p = st.vertices[st.faces]
@@ -636,8 +651,7 @@ def _wedge_normals(st: _Cleaning, fn: np.ndarray) -> np.ndarray:
     faces = st.faces
     wn = _unit(_angle_weighted_sum(st, fn))
     V = len(st.vertices)
-    w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
-    w_vertex[st.wedge.ravel()] = faces.ravel()
+    w_vertex = _wedge_vertices(st)
     smooth_v = np.bincount(w_vertex, minlength=V) == 1
     if smooth_v.any():
         refined = estimate_normals(st.vertices, faces)
@@ -726,14 +740,9 @@ def _reversed_given_normals(st: _Cleaning) -> bool:
     fn = _face_normals(st)
     dots = np.einsum("fkd,fd->fk", st.corner_normals, fn)
     wn = _per_wedge(st)
-    # a fold-over sliver (reversed against its neighbours, as BRepMesh leaves them at the
-    # collapsed corners of CAD faces) is the anomaly, not the normals: it judges none; nor
-    # does a cap, whose nearly collinear corners leave its normal to rounding and whose
-    # wide corner would outweigh the other faces in the mean (``shell1.brep``: a cap of
-    # 179.3° took the exact normals of two vertices 57° off their other faces)
-    from .slivers import cap_faces, fold_over_faces
-
-    judged = ~fold_over_faces(st.vertices, faces) & ~cap_faces(st.vertices, faces)
+    # fold-over slivers and caps judge no normal (``shell1.brep``: a cap of 179.3° took
+    # the exact normals of two vertices 57° off their other faces)
+    judged = _judging_faces(st)
     mean = _angle_weighted_sum(st, fn * judged[:, None])
     mean = _unit(np.where(_norm(mean)[:, None] > 0, mean, _angle_weighted_sum(st, fn)))
     judge = np.broadcast_to(judged[:, None], dots.shape)
@@ -775,17 +784,14 @@ def _stray_given_normals(st: _Cleaning) -> bool:
     far from this side's faces.  Caps and fold-over slivers do not judge (as in
     :func:`_reversed_given_normals`).
     """
-    from .slivers import cap_faces, fold_over_faces
-
     faces = st.faces
     V = len(st.vertices)
-    w_vertex = np.zeros(st.n_wedges, dtype=np.int64)
-    w_vertex[st.wedge.ravel()] = faces.ravel()
+    w_vertex = _wedge_vertices(st)
     sides = np.bincount(w_vertex, minlength=V)
     if not (sides > 1).any():
         return False
     fn = _face_normals(st)
-    judged = ~fold_over_faces(st.vertices, faces) & ~cap_faces(st.vertices, faces)
+    judged = _judging_faces(st)
     wn = _per_wedge(st)
     flat_w = st.wedge.ravel()
     flat_f = np.repeat(np.arange(len(faces)), 3)
