@@ -293,7 +293,9 @@ def _interpolate(args) -> int:
         from .summary import blend_figures, offset_figures, surface_figures
 
         figs = surface_figures(mesh, surface, ex)
-        figs["offsets"] = [offset_figures(surface, o, args.offset_tol) for o in offsets]
+        creases = [b.gaps for b in blends] or [None] * len(offsets)  # found for the blends
+        figs["offsets"] = [offset_figures(surface, o, args.offset_tol, c)
+                           for o, c in zip(offsets, creases, strict=True)]
         for fo, b in zip(figs["offsets"], blends, strict=False):
             fo.update(blend_figures(b, surface.bbox_diagonal()))
         figs["solids"] = solids

@@ -80,9 +80,10 @@ def _status(figs) -> str:
     return "ok"
 
 
-def offset_figures(surface, item, offset_tol: float) -> dict:
+def offset_figures(surface, item, offset_tol: float, creases=None) -> dict:
     """Figures of one offset of the command line (d, LNOffset, description, forward error,
-    self-intersecting elements[, backward error])."""
+    self-intersecting elements[, backward error]); ``creases``: its
+    :func:`~lnsurf_cad.ln.crease_offsets.crease_offset_gaps`, if already found."""
     from .ln.offset_shell import approximate_part
 
     d, off, desc, err, si, *back = item
@@ -106,9 +107,10 @@ def offset_figures(surface, item, offset_tol: float) -> dict:
             err_regular = float(face_err[regular].max())
             above_regular = int(np.count_nonzero(face_err[regular] > offset_tol))
     _label, pieces = desc.face_components()
-    from .ln.crease_offsets import crease_offset_gaps
+    if creases is None:
+        from .ln.crease_offsets import crease_offset_gaps
 
-    creases = crease_offset_gaps(surface, d)
+        creases = crease_offset_gaps(surface, d)
     return {
         "distance": float(d),
         "exact_area_share": float(areas[exact].sum() / max(areas.sum(), 1e-300)),

@@ -67,6 +67,7 @@ class CreaseBlends:
     pieces: np.ndarray
     corners: int = 0
     open_corners: int = 0
+    gaps: object = None  # the CreaseOffsetGaps they were built for
 
 
 def _arc_rows(y, a, b, d):
@@ -189,7 +190,7 @@ def crease_blends(surface, distance: float, tol: float, name: str = "") -> Creas
     convex = np.isin(sides.edges, gaps.gap_edges)
     empty = np.zeros(0, np.int64)
     if not convex.any():
-        return CreaseBlends(None, empty, empty, 0.0, empty)
+        return CreaseBlends(None, empty, empty, 0.0, empty, gaps=gaps)
     rows = _Rows(surface, sides, convex, d)
     closing = rows.closing()
     todo = np.nonzero(~closing)[0]
@@ -204,14 +205,14 @@ def crease_blends(surface, distance: float, tol: float, name: str = "") -> Creas
         m *= 2
     skipped = np.concatenate([rows.edges[closing], rows.edges[todo]]).astype(np.int64)
     if not done:
-        return CreaseBlends(None, empty, skipped, 0.0, empty)
+        return CreaseBlends(None, empty, skipped, 0.0, empty, gaps=gaps)
     done.sort()
     desc, corners = _description(surface, rows, done, name or f"offset {d:g} crease blends",
                                  tol)
     return CreaseBlends(desc, rows.edges[[x[0] for x in done]], skipped,
                         max([x[3] for x in done] + [corners.max_error]),
                         np.array([len(x[2]) for x in done], np.int64),
-                        corners.filled, corners.open)
+                        corners.filled, corners.open, gaps)
 
 
 def _elevate_h(H, degree):
