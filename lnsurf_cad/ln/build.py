@@ -5,11 +5,14 @@ Pipeline (stages over one :class:`_State`, vectorised over elements):
 
 1. **edges** -- the LN cubic (26)–(27) of every smooth edge, from its end normals with
    their lengths, and whether LN elements can use it (it exists, Lemma 5, and runs
-   forward); crease edges are never LN edges (:mod:`.edges`);
+   forward); a crease edge gets the LN crease curve of both sides where it exists
+   (:mod:`.crease_curves`), and the edges at the apex of a ruled candidate the lifted
+   LN cubic (:mod:`.ruled`);
 2. **LN elements** -- every triangle whose three edges are usable gets the LN macro
    element (19)–(23), (9), (33) and its exact Bernstein certificate; folded ones are
    repaired by tilting the centre normal, then (when few) by rescaling the normals of a
-   vertex side (:mod:`.repair`);
+   vertex side (:mod:`.repair`); ruled candidates (two parallel corner normals) whose
+   macro element is singular get the exact cylinder element of :mod:`.ruled`;
 3. **fallback elements** -- every other triangle gets the G¹ Clough–Tocher element of
    :mod:`.fallback`.  The edges of certified LN elements stay LN edges (their fields
    are linear, so the fallback neighbours meet them G¹ exactly); all other edges become
@@ -37,6 +40,7 @@ from ..errors import ConstructionError, name_places
 from . import edges as ek
 from .bisect import bisect_elements
 from .corner_symmetry import symmetric_cubics
+from .crease_curves import crease_ln_cubics, crease_scales
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
 from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
@@ -45,6 +49,7 @@ from .fans import end_directions, fix_fans
 from .normal_edits import face_estimates, flat_facets, normals_back
 from .planar import find_regions
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
+from .ruled import lifted_ln_cubics, ruled_apex, ruled_patches
 from .surface import (
     BAD_STATUS,
     FAILED,
@@ -106,6 +111,11 @@ class _State:
                 self.end_corner[:, side, end] = np.argmax(
                     self.faces[t] == self.edges[:, end, None], axis=1)
         self.kind = np.where(self.crease, ek.CREASE, ek.LN)
+        self.pinned = np.zeros(n_w, dtype=bool)  # wedges whose length the search keeps
+        self.crease_ratio = self._crease_lengths()
+        self.linear_crease = np.zeros(E, dtype=bool)  # crease edges with LN crease curves
+        self.apex = ruled_apex(self.V[self.faces], self.cn, self.scale[self.wedge])
+        self.lifted = self._lifted_edges()
         self.ln_cubics, self.ln_usable, self.parallel = self.ln_edge_curves()
         self.cubics = self.ln_cubics.copy()
 
@@ -121,13 +131,82 @@ class _State:
         r = np.arange(len(edge_ids))
         return m[r, k[:, 0]], m[r, k[:, 1]]
 
+    def _crease_lengths(self) -> np.ndarray:
+        """Wedge lengths for the LN crease curves (:mod:`.crease_curves`); returns the
+        per-side ratios (E, 2) that parallel sides use."""
+        E = len(self.edges)
+        ce = np.nonzero(self.crease)[0]
+        self.crease_parallel = np.zeros((E, 2), dtype=bool)
+        if len(ce) == 0:
+            return np.full((E, 2), np.nan)
+        wedge_ends = np.zeros((E, 2, 2), dtype=np.int64)
+        normals = np.zeros((E, 2, 2, 3))
+        for side in (0, 1):
+            t = self.ef[ce, side]
+            for end in (0, 1):
+                k = self.end_corner[ce, side, end]
+                wedge_ends[ce, side, end] = self.wedge[t, k]
+                normals[ce, side, end] = self.cn[t, k]
+        par = ek.parallel_normals(normals[..., 0, :].reshape(-1, 3),
+                                  normals[..., 1, :].reshape(-1, 3)).reshape(E, 2)
+        scale_of, ratio = crease_scales(self.V, self.edges, self.crease, wedge_ends, normals,
+                                        par)
+        for w, s in scale_of.items():
+            self.scale[w] = s
+        self.pinned[wedge_ends[ce].ravel()] = True
+        self.crease_parallel = par
+        return ratio
+
+    def _lifted_edges(self) -> np.ndarray:
+        """(E,) the smooth edges at the apex of a ruled candidate (:mod:`.ruled`): they
+        get the lifted LN cubic, and the candidates' wedges keep their lengths."""
+        lifted = np.zeros(len(self.edges), dtype=bool)
+        cand = np.nonzero(self.apex >= 0)[0]
+        if len(cand) == 0:
+            return lifted
+        a = self.apex[cand]
+        for l in (1, 2):  # the edges opposite the two ruling corners
+            lifted[self.face_edges[cand, (a + l) % 3]] = True
+        self.pinned[self.wedge[cand].ravel()] = True
+        return lifted & ~self.crease
+
     def ln_edge_curves(self, edge_ids=None):
-        """LN cubics of edges (all by default), their usability and parallel flags."""
+        """LN cubics of edges (all by default), their usability and parallel flags; on
+        crease edges the LN crease curve of both sides (:mod:`.crease_curves`)."""
         e = np.arange(len(self.edges)) if edge_ids is None else np.asarray(edge_ids)
         m1, m2 = self.end_normals(e)
         cub, usable, parallel = ek.ln_edge_cubics(
             self.V[self.edges[e, 0]], self.V[self.edges[e, 1]], m1, m2)
-        return cub, usable & ~self.crease[e], parallel
+        usable &= ~self.crease[e]
+        lift = self.lifted[e]
+        if lift.any():
+            lc = lifted_ln_cubics(self.V[self.edges[e[lift], 0]], self.V[self.edges[e[lift], 1]],
+                                  m1[lift], m2[lift])
+            ok = np.isfinite(lc).all(axis=(1, 2))
+            ok[ok] &= ek.forward_margin(lc[ok]) > ek.FORWARD_MIN
+            cub[lift] = np.where(ok[:, None, None], lc, cub[lift])
+            usable[lift] = ok
+        c = e[self.crease[e]]
+        if len(c):
+            ends = [self.end_normals(c, side) for side in (0, 1)]
+            for side in (0, 1):  # a plane side takes the solved ratio (its own speed)
+                p = self.crease_parallel[c, side][:, None]
+                m0, m1 = ends[side]
+                speed = (np.linalg.norm(m0, axis=1) * self.crease_ratio[c, side])[:, None]
+                ends[side] = (m0, np.where(p, speed * m1 / np.linalg.norm(m1, axis=1,
+                                                                           keepdims=True), m1))
+            v1, v2 = self.V[self.edges[c, 0]], self.V[self.edges[c, 1]]
+            ccub, ok = crease_ln_cubics(v1, v2, ends[0][0], ends[0][1], ends[1][0], ends[1][1])
+            ok &= np.isfinite(ccub).all(axis=(1, 2))
+            ok[ok] &= ek.forward_margin(ccub[ok]) > ek.FORWARD_MIN
+            if not ok.all():  # the C0 crease curve of :mod:`.edges` where there is none
+                ccub[~ok] = ek.non_ln_cubics(v1[~ok], v2[~ok], [
+                    (ends[0][0][~ok], ends[0][1][~ok]), (ends[1][0][~ok], ends[1][1][~ok])])
+            k = self.crease[e]
+            cub[k] = ccub
+            usable[k] = ok
+            parallel[k] = False
+        return cub, usable, parallel
 
     @property
     def ln_ok(self) -> np.ndarray:
@@ -235,6 +314,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
                   ln_not_regular_by_default=counts["default_bad"],
                   repaired_centre=counts["centre"], repaired_lengths=counts["lengths"],
                   symmetric_ends=counts["symmetric_ends"],
+                  ruled_elements=int(np.count_nonzero(_ruled(st, out, exact))),
+                  ln_crease_edges=int(np.count_nonzero(st.linear_crease)),
                   fallback_without_ln_edges=int(np.count_nonzero(
                       ~st.ln_ok & (out.status == FALLBACK))),
                   demoted=fb.get("demoted", 0)),
@@ -373,7 +454,10 @@ def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:
     if len(tris) == 0:
         return counts
     res = _solve_ln(st, tris, repair)
-    counts["default_bad"] = int(np.count_nonzero(res[2] != REGULAR))
+    # planes bounded by a curved LN crease curve have no macro element (three parallel
+    # normals, (9) degenerate): the planar fallback makes them flat, as expected
+    curved_plane = (res[2] == FAILED) & _all_parallel(st.cn[tris])
+    counts["default_bad"] = int(np.count_nonzero((res[2] != REGULAR) & ~curved_plane))
     if repair and st.fallback:
         res, counts["symmetric_ends"] = _symmetric_corners(st, tris, res)
     p, pn, status, resid, jmin, alpha = res
@@ -408,7 +492,28 @@ def _solve_ln(st: _State, tris: np.ndarray, repair: bool):
         p[flat], pn[flat], status[flat], jmin[flat] = flat_patches(st.V[st.faces[f]],
                                                                   st.corner_m(f))
         resid[flat] = 0.0
+    _ruled_elements(st, tris, fixed, (p, pn, status, resid, jmin, alpha))
     return p, pn, status, resid, jmin, alpha
+
+
+RULED_GAP = 1e-10  # (R1) this far from the element's edge curves (× size): not used
+
+
+def _ruled_elements(st: _State, tris: np.ndarray, fixed: np.ndarray, res) -> None:
+    """The exact cylinder elements of :mod:`.ruled` for the ruled candidates among
+    ``tris`` whose certificate is regular (the macro element is singular there)."""
+    at = np.nonzero(st.apex[tris] >= 0)[0]
+    if len(at) == 0:
+        return
+    f = tris[at]
+    p2, pn2, s2, j2, gap = ruled_patches(st.V[st.faces[f]], st.corner_m(f), st.apex[f],
+                                         fixed[at])
+    ok = (s2 == REGULAR) & (gap <= RULED_GAP)
+    k = at[ok]
+    p, pn, status, resid, jmin, alpha = res
+    p[k], pn[k], status[k], jmin[k] = p2[ok], pn2[ok], REGULAR, j2[ok]
+    resid[k] = 0.0
+    alpha[k] = 1 / 3
 
 
 def _symmetric_corners(st: _State, tris: np.ndarray, res):
@@ -423,7 +528,7 @@ def _symmetric_corners(st: _State, tris: np.ndarray, res):
     at_bad = np.zeros(len(st.V), dtype=bool)
     at_bad[st.faces[tris[~good]].ravel()] = True
     E = len(st.edges)
-    movable = (at_bad[st.edges] & (st.ln_usable & ~st.parallel)[:, None])
+    movable = (at_bad[st.edges] & (st.ln_usable & ~st.parallel & ~st.crease & ~st.lifted)[:, None])
     near = tris[at_bad[st.faces[tris]].any(axis=1)]
     cub, _, _ = symmetric_cubics(st.V, st.faces, st.face_edges, st.edges, st.ln_cubics,
                                  st.end_normals(np.arange(E)), st.corner_m(near), near,
@@ -499,10 +604,12 @@ def _assign_edges(st: _State, ln_elem: np.ndarray) -> None:
     """LN curves on the edges of LN elements, Hermite / crease curves on all others."""
     on_ln = np.zeros(len(st.edges), dtype=bool)
     on_ln[st.face_edges[ln_elem].ravel()] = True
-    st.kind = np.where(on_ln, ek.LN, np.where(st.crease, ek.CREASE, ek.HERMITE))
+    st.linear_crease = on_ln & st.crease  # LN crease curves (:mod:`.crease_curves`)
+    st.kind = np.where(on_ln & ~st.crease, ek.LN,
+                       np.where(st.crease, ek.CREASE, ek.HERMITE))
     st.cubics = st.ln_cubics.copy()
     for kind in (ek.HERMITE, ek.CREASE):
-        e = np.nonzero(st.kind == kind)[0]
+        e = np.nonzero((st.kind == kind) & ~st.linear_crease)[0]
         if len(e) == 0:
             continue
         sides = [st.end_normals(e, 0)]
@@ -526,7 +633,7 @@ def _side_fields(st: _State, tris: np.ndarray) -> np.ndarray:
         e = st.face_edges[tris, l]
         cub = np.where(st.forward[tris, l, None, None], st.cubics[e], st.cubics[e][:, ::-1])
         mr, ms = m[:, (l + 1) % 3], m[:, (l + 2) % 3]
-        lin = st.kind[e] == ek.LN
+        lin = (st.kind[e] == ek.LN) | st.linear_crease[e]
         out[:, l] = np.where(lin[:, None, None], ek.linear_field(mr, ms),
                              ek.cross_field(cub, mr, ms))
     return out
@@ -537,7 +644,7 @@ def _ln_neighbours_across_ln_edges(st: _State, folded: np.ndarray, ln_elem) -> n
     if len(folded) == 0:
         return folded
     e = st.face_edges[folded].ravel()
-    e = e[st.kind[e] == ek.LN]
+    e = e[(st.kind[e] == ek.LN) | st.linear_crease[e]]
     other = st.ef[e]
     other = other[other >= 0]
     return np.unique(other[ln_elem[other]])
@@ -574,17 +681,28 @@ def _planar_fallback(st: _State, out: _Elements) -> np.ndarray:
 # ---------------------------------------------------------------- messages
 
 
+def _ruled(st: _State, out: _Elements, exact) -> np.ndarray:
+    """(T,) the exact cylinder elements of :mod:`.ruled` (a ruled candidate whose corner
+    normals are coplanar and not all parallel is LN only as a cylinder element)."""
+    det = np.abs(np.linalg.det(st.cn))
+    return (exact & (st.apex >= 0) & (det < PARABOLIC_DET) & ~_all_parallel(st.cn)
+            & (out.status != PLANAR_REGION))
+
+
 def _notes(st: _State, out: _Elements, exact, counts, fb) -> list[str]:
     notes: list[str] = []
     T = len(st.faces)
     det = np.abs(np.linalg.det(st.cn))
     parabolic = np.nonzero((det < PARABOLIC_DET) & exact)[0]
     n_planar = int(np.count_nonzero(_all_parallel(st.cn) & exact))
+    n_ruled = int(np.count_nonzero(_ruled(st, out, exact)))
     if len(parabolic) - n_planar > 0:
         notes.append(
             f"{len(parabolic) - n_planar} parabolic LN element(s) (|det(m0,m1,m2)| < "
             f"{PARABOLIC_DET:g}): parabolic everywhere (Remark 1), their offsets are "
             "approximated"
+            + (f"; {n_ruled} of them exact cylinder pieces (two corners on one ruling)"
+               if n_ruled else "")
         )
     if n_planar:
         notes.append(f"{n_planar} planar element(s) (parallel normals): exact flat patches")
@@ -615,9 +733,11 @@ def _notes(st: _State, out: _Elements, exact, counts, fb) -> list[str]:
         )
     kinds = np.bincount(st.kind, minlength=3)
     if kinds[ek.HERMITE] or kinds[ek.CREASE]:
+        n_lin = int(np.count_nonzero(st.linear_crease))
         notes.append(
             f"edge curves: {kinds[ek.LN]} LN, {kinds[ek.HERMITE]} Hermite, "
             f"{kinds[ek.CREASE]} crease (C0)"
+            + (f", {n_lin} of the creases LN for both sides" if n_lin else "")
         )
     return notes
 

@@ -102,8 +102,8 @@ def _try_wedge_lengths(st, w, tris, out) -> bool:
 
     All factors are tried in one batched solve (the trials are independent); the first
     acceptable one in the order of ``_LENGTH_FACTORS`` wins, as in a serial search."""
-    if not st.ln_ok[tris].all():
-        return False
+    if not st.ln_ok[tris].all() or st.pinned[w]:
+        return False  # (lengths set by LN crease curves or ruled elements)
     # only the edges with an end in wedge w change; the others keep their current curves
     # (which may differ from the default cubic, e.g. corner-symmetric ends, and are shared
     # with elements that are not re-solved here)
