@@ -91,6 +91,7 @@ def offset_figures(surface, item, offset_tol: float, creases=None) -> dict:
     areas = surface.element_areas()
     exact = np.zeros(surface.n_elements, dtype=bool)
     exact[fam.rational] = True
+    exact[fam.ruled_elements] = True  # cylinder elements (.ln.offset_ruled)
     exact |= fam.planar
     part = approximate_part(off)
     size = max(surface.bbox_diagonal(), 1e-300)
@@ -116,6 +117,7 @@ def offset_figures(surface, item, offset_tol: float, creases=None) -> dict:
         "exact_area_share": float(areas[exact].sum() / max(areas.sum(), 1e-300)),
         "faces": int(desc.n_faces),
         "rational_elements": int(len(fam.rational)),
+        "cylinder_elements": int(len(fam.ruled_elements)),
         "planar_elements": int(np.count_nonzero(fam.planar)),
         "approximate_elements": int(0 if part is None else len(part.elements)),
         "forward_error": float(err),

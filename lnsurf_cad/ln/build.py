@@ -149,8 +149,13 @@ class _State:
                 normals[ce, side, end] = self.cn[t, k]
         par = ek.parallel_normals(normals[..., 0, :].reshape(-1, 3),
                                   normals[..., 1, :].reshape(-1, 3)).reshape(E, 2)
+        # the ruling corners of cylinder candidates (:mod:`.ruled`) want equal lengths
+        apex = ruled_apex(self.V[self.faces], self.cn, np.ones(self.cn.shape[:2]))
+        t = np.nonzero(apex >= 0)[0]
+        links = np.stack([self.wedge[t, (apex[t] + 1) % 3], self.wedge[t, (apex[t] + 2) % 3]],
+                         axis=1)
         scale_of, ratio = crease_scales(self.V, self.edges, self.crease, wedge_ends, normals,
-                                        par)
+                                        par, links)
         for w, s in scale_of.items():
             self.scale[w] = s
         self.pinned[wedge_ends[ce].ravel()] = True
@@ -701,8 +706,8 @@ def _notes(st: _State, out: _Elements, exact, counts, fb) -> list[str]:
             f"{len(parabolic) - n_planar} parabolic LN element(s) (|det(m0,m1,m2)| < "
             f"{PARABOLIC_DET:g}): parabolic everywhere (Remark 1), their offsets are "
             "approximated"
-            + (f"; {n_ruled} of them exact cylinder pieces (two corners on one ruling)"
-               if n_ruled else "")
+            + (f", except for {n_ruled} exact cylinder pieces (two corners on one ruling: "
+               "rational offsets of bidegree (1, 8))" if n_ruled else "")
         )
     if n_planar:
         notes.append(f"{n_planar} planar element(s) (parallel normals): exact flat patches")

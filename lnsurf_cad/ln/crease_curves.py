@@ -111,7 +111,7 @@ def crease_ln_cubics(v1, v2, A1, A2, B1, B2):
     return np.stack([v1, p1, p2, v2], axis=1), ok
 
 
-def crease_scales(V, edges, crease, wedge_ends, normals, parallel_sides):
+def crease_scales(V, edges, crease, wedge_ends, normals, parallel_sides, links=None):
     """Wedge lengths that realise the crease ratios along a spanning forest.
 
     Args:
@@ -120,6 +120,9 @@ def crease_scales(V, edges, crease, wedge_ends, normals, parallel_sides):
         wedge_ends: (E, 2, 2) wedge of (side, end) for every edge (side 0/1: its faces).
         normals: (E, 2, 2, 3) unit normals of (side, end).
         parallel_sides: (E, 2) bool, sides whose two normals are parallel.
+        links: optional (L, 2) wedge pairs that should have equal lengths (the two
+            ruling corners of a cylinder candidate, :mod:`.ruled`); they enter the forest
+            after the crease constraints.
 
     Returns:
         scale_of: dict wedge -> length for the wedges set (the others keep 1), and
@@ -129,22 +132,47 @@ def crease_scales(V, edges, crease, wedge_ends, normals, parallel_sides):
     E = len(edges)
     free_ratio = np.full((E, 2), np.nan)
     ce = np.nonzero(crease)[0]
-    if len(ce) == 0:
-        return {}, free_ratio
-    n = normals[ce]
-    r, ok = crease_ratios(V[edges[ce, 1]] - V[edges[ce, 0]], n[:, 0, 0], n[:, 0, 1],
-                          n[:, 1, 0], n[:, 1, 1], parallel_sides[ce])
-    free_ratio[ce[ok]] = r[ok]
-    # constraint graph over wedges: log s(w_end) - log s(w_start) = log r
+    constraints: list[tuple[int, int, float]] = []  # log s(w1) - log s(w0) = log ratio
+    if len(ce):
+        n = normals[ce]
+        r, ok = crease_ratios(V[edges[ce, 1]] - V[edges[ce, 0]], n[:, 0, 0], n[:, 0, 1],
+                              n[:, 1, 0], n[:, 1, 1], parallel_sides[ce])
+        free_ratio[ce[ok]] = r[ok]
+        for i in np.nonzero(ok)[0]:
+            e = ce[i]
+            for side in (0, 1):
+                if not parallel_sides[e, side]:
+                    constraints.append((int(wedge_ends[e, side, 0]),
+                                        int(wedge_ends[e, side, 1]), float(r[i, side])))
+    if not constraints:
+        return {}, free_ratio  # (links alone: every wedge keeps 1, equal already)
+    if links is not None:
+        constraints += [(int(a), int(b), 1.0) for a, b in np.asarray(links).reshape(-1, 2)]
+    return _forest_scales(constraints), free_ratio
+
+
+def _forest_scales(constraints) -> dict[int, float]:
+    """Scales from ratio constraints (w0, w1, r): s(w1) = r·s(w0) on a spanning forest
+    chosen in the given order (union–find), propagated from a root of 1 per tree."""
+    parent: dict[int, int] = {}
+
+    def find(w):
+        parent.setdefault(w, w)
+        while parent[w] != w:
+            parent[w] = parent[parent[w]]
+            w = parent[w]
+        return w
+
     adj: dict[int, list[tuple[int, float]]] = {}
-    for i in np.nonzero(ok)[0]:
-        e = ce[i]
-        for side in (0, 1):
-            if parallel_sides[e, side]:
-                continue
-            w0, w1 = int(wedge_ends[e, side, 0]), int(wedge_ends[e, side, 1])
-            adj.setdefault(w0, []).append((w1, float(r[i, side])))
-            adj.setdefault(w1, []).append((w0, 1.0 / float(r[i, side])))
+    for w0, w1, ratio in constraints:
+        a, b = find(w0), find(w1)
+        adj.setdefault(w0, [])
+        adj.setdefault(w1, [])
+        if a == b:
+            continue  # off the forest: not met
+        parent[a] = b
+        adj[w0].append((w1, ratio))
+        adj[w1].append((w0, 1.0 / ratio))
     scale_of: dict[int, float] = {}
     for root in adj:
         if root in scale_of:
@@ -157,4 +185,4 @@ def crease_scales(V, edges, crease, wedge_ends, normals, parallel_sides):
                 if u not in scale_of:
                     scale_of[u] = scale_of[w] * ratio
                     stack.append(u)
-    return scale_of, free_ratio
+    return scale_of

@@ -109,6 +109,7 @@ class OffsetFamily:
     min_det: float
     base_error: float
     rational: np.ndarray | None = None
+    ruled: object = None  # :class:`.offset_ruled.RuledOffsets` of the cylinder elements
 
     def __post_init__(self):
         if self.rational is None:
@@ -138,7 +139,14 @@ class OffsetFamily:
         """(T,) bool: elements whose offset is approximated."""
         out = ~self.planar
         out[self.rational] = False
+        if self.ruled is not None:
+            out[self.ruled.elements] = False
         return out
+
+    @property
+    def ruled_elements(self) -> np.ndarray:
+        """(K,) the cylinder elements with an exact offset (:mod:`.offset_ruled`)."""
+        return np.zeros(0, np.int64) if self.ruled is None else self.ruled.elements
 
     def at(self, distance: float) -> LNOffset:
         """The offset at ``distance`` (positive along the normals)."""
@@ -368,11 +376,12 @@ def sub_patch_normal_dets(surface) -> np.ndarray:
     return np.abs(np.linalg.det(unit))
 
 
-def offset_family(surface) -> OffsetFamily:
+def offset_family(surface, ruled: bool = True) -> OffsetFamily:
     """Build the offset family of an LN surface: exact rational data for every rational
-    element (both pieces of every sub-patch); planar elements are translated and the rest
-    (fallback and parabolic elements, Remark 1 after Corollary 7) approximated when an
-    offset is built."""
+    element (both pieces of every sub-patch) and, with ``ruled``, for the cylinder elements
+    (:mod:`.offset_ruled`); planar elements are translated and the rest (fallback and
+    other parabolic elements, Remark 1 after Corollary 7) approximated when an offset is
+    built."""
     rat = np.nonzero(rational_elements(surface))[0]
     R = len(rat)
     pn = surface.patch_normals[rat].reshape(-1, 3, 3)  # (3R, 3, 3): n1, n2, n3
@@ -413,7 +422,86 @@ def offset_family(surface) -> OffsetFamily:
         rational=rat,
     )
     object.__setattr__(fam, "base_error", _base_self_check(fam) if R else 0.0)
+    if ruled:
+        object.__setattr__(fam, "ruled", _cylinder_offsets(surface, rat))
     return fam
+
+
+RULED_CHECK = 1e-9  # (O2) at d = 0 and d = size this far from x + d·N̂ (× size): not used
+
+
+def cylinder_elements(surface, rational: np.ndarray):
+    """The cylinder elements of :mod:`.ruled` whose offsets (O2) can be shared with their
+    neighbours: (elements, apex corners).  Their ruling edge (straight, constant normal)
+    must not border a rational element, whose exact edge curve has another parameter."""
+    from .ruled import ruled_apex
+
+    s = surface
+    T = s.n_elements
+    apex = ruled_apex(s.vertices[s.faces], s.corner_normals, s.normal_scale)
+    det = sub_patch_normal_dets(s).reshape(-1, 3).min(axis=1)
+    cand = (apex >= 0) & np.asarray(s.exact, bool) & (det < PARABOLIC_DET)
+    cand &= ~planar_elements(s)
+    if s.region is not None:
+        cand &= np.asarray(s.region) < 0
+    if not cand.any():
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    from ..mesh import edge_face_table
+
+    ef = edge_face_table(s.face_edges, len(s.edges))
+    is_rat = np.zeros(T, bool)
+    is_rat[rational] = True
+    t = np.nonzero(cand)[0]
+    e = s.face_edges[t, apex[t]]
+    other = np.where(ef[e, 0] == t, ef[e, 1], ef[e, 0])
+    crease = np.asarray(s.crease_edges, bool)[e]
+    ok = (other < 0) | crease | ~is_rat[np.maximum(other, 0)]
+    return t[ok], apex[t[ok]]
+
+
+def _cylinder_offsets(surface, rational):
+    from .offset_ruled import ruled_offsets
+
+    t, apex = cylinder_elements(surface, rational)
+    if len(t) == 0:
+        return None
+    ro = ruled_offsets(surface, t, apex)
+    size = max(surface.bbox_diagonal(), 1e-300)
+    good = ruled_self_check(surface, ro, size) <= RULED_CHECK * size
+    if not good.all():
+        if not good.any():
+            return None
+        ro = ruled_offsets(surface, t[good], apex[good])
+    return ro
+
+
+def ruled_self_check(surface, ro, size: float, samples: int = 6, seed: int = 2,
+                     distances=None):
+    """(K,) max |x_d − (x + d·N̂)| of the cylinder offsets (O2) at random square points,
+    for d = 0 and d = size by default (the base patches' own normals: (R1) against the
+    written base)."""
+    xy = np.random.default_rng(seed).random((samples, 2)) * 0.98 + 0.01
+    rst, sub = _sub_patch_parameters(ro.base_parameters(xy))
+    K = len(ro.elements)
+    P = surface.patches[ro.elements[:, None], sub]  # (K, M, 15, 3)
+    x = np.einsum("kmn,kmnd->kmd", tri_basis(4, rst), P)
+    N = np.einsum("kmj,kmjd->kmd", rst, surface.patch_normals[ro.elements[:, None], sub])
+    n = N / np.linalg.norm(N, axis=-1, keepdims=True)  # the linear field (LN: the normal)
+    err = np.zeros(K)
+    for d in (0.0, size) if distances is None else distances:
+        err = np.maximum(err, np.linalg.norm(ro.evaluate(d, xy) - (x + d * n), axis=-1)
+                         .max(axis=1))
+    return err
+
+
+def _sub_patch_parameters(u: np.ndarray):
+    """Clough–Tocher sub-patch l and its (r, s, t) for element barycentrics u (..., 3):
+    sub-patch l has corners v[l+1], v[l+2] and the centre."""
+    l = np.argmin(u, axis=-1)
+    ul = np.take_along_axis(u, l[..., None], -1)[..., 0]
+    a = np.take_along_axis(u, ((l + 1) % 3)[..., None], -1)[..., 0] - ul
+    b = np.take_along_axis(u, ((l + 2) % 3)[..., None], -1)[..., 0] - ul
+    return np.stack([a, b, 3 * ul], axis=-1), l
 
 
 def forward_error(off: LNOffset, samples: int = 6, seed: int = 1):
@@ -433,6 +521,10 @@ def forward_error(off: LNOffset, samples: int = 6, seed: int = 1):
     ref = x + off.distance * N / np.linalg.norm(N, axis=-1, keepdims=True)
     err = float(np.abs(xd - ref).max()) if xd.size else 0.0
     size = max(s.bbox_diagonal(), 1e-300)
+    ruled = getattr(off.family, "ruled", None)
+    if ruled is not None:  # the cylinder elements' faces (O2) at this distance
+        err = max(err, float(ruled_self_check(s, ruled, size, samples, seed + 1,
+                                              distances=(off.distance,)).max()))
     return err / max(size, abs(off.distance)), err
 
 

@@ -49,6 +49,7 @@ import numpy as np
 from ..bernstein import elevate_curve, idx, tri_to_tensor_matrix
 from ..faces import BSplineLayout, FaceBlock, ShellDescription, compact
 from . import offset_approx as oa
+from . import offset_ruled as ofr
 from .offset import DEG, duffy_matrix
 
 _TRI2_EDGE = [0, 1, 3]  # degree-2 triangular indices 200, 110, 020 (the side w = 0)
@@ -79,6 +80,8 @@ class _Topology:
     rational: np.ndarray  # (T,) bool
     planar: np.ndarray
     approx: np.ndarray
+    ruled: np.ndarray  # (T,) bool: cylinder elements with exact offsets (.offset_ruled)
+    upos: np.ndarray  # (T,) position among them, -1 if not
     rpos: np.ndarray  # (T,) position in the family arrays, -1 if not rational
     apos: np.ndarray  # (T,) position among the approximate elements, -1 if not
     wedge: np.ndarray  # (T, 3) offset vertex of every corner
@@ -98,7 +101,11 @@ def _topology(off) -> _Topology:
     rational = np.zeros(T, dtype=bool)
     rational[fam.rational] = True
     planar = fam.planar & ~rational
-    approx = ~rational & ~planar
+    ruled = np.zeros(T, dtype=bool)
+    ruled[fam.ruled_elements] = True
+    upos = np.full(T, -1)
+    upos[fam.ruled_elements] = np.arange(len(fam.ruled_elements))
+    approx = ~rational & ~planar & ~ruled
     rpos = np.full(T, -1)
     rpos[fam.rational] = np.arange(len(fam.rational))
     apos = np.full(T, -1)
@@ -109,7 +116,8 @@ def _topology(off) -> _Topology:
     side_id = np.where(ef >= 0, np.arange(E)[:, None], -1)
     c = np.nonzero(crease & (ef[:, 1] >= 0))[0]
     side_id[c, 1] = E + np.arange(len(c))
-    return _Topology(rational, planar, approx, rpos, apos, wedge, n_w, ef, side_id, E + len(c))
+    return _Topology(rational, planar, approx, ruled, upos, rpos, apos, wedge, n_w, ef, side_id,
+                     E + len(c))
 
 
 @dataclass(frozen=True)
@@ -161,6 +169,11 @@ def _fit_approximate(off, top: _Topology) -> ApproximatePart:
         if rat.any():
             phi[rat, l] = _neighbour_phi(fam, top, other[rat], e[rat])
             exact_curve[rat, l] = True
+        rul = smooth & top.ruled[np.maximum(other, 0)]
+        if rul.any():  # a cylinder element's exact curve (.offset_ruled), its parameter
+            ko = np.argmax(s.face_edges[other[rul]] == e[rul][:, None], axis=1)
+            phi[rul, l] = ofr.neighbour_phi(fam.ruled, top.upos[other[rul]], ko)
+            exact_curve[rul, l] = True
         pla = smooth & top.planar[np.maximum(other, 0)]
         if pla.any():  # the planar neighbour's translated edge: exact, same parameter
             cub = s.edge_cubics[e[pla]]
@@ -242,9 +255,16 @@ def _exact_edge_deviation(fam, top, off, el, poles, exact_curve):
         e = s.face_edges[el[sel], l]
         nb = np.where(top.ef[e, 0] == el[sel], top.ef[e, 1], top.ef[e, 0])
         k = np.argmax(s.face_edges[nb] == e[:, None], axis=1)
-        r = top.rpos[nb]
-        w = den[r, k, 0][:, ii]
-        cp = num[r, k, 0][:, ii, :] / w[..., None]
+        cp = np.empty((len(sel), DEG + 1, 3))
+        w = np.empty((len(sel), DEG + 1))
+        rat = top.rational[nb]
+        if rat.any():
+            r = top.rpos[nb[rat]]
+            w[rat] = den[r, k[rat], 0][:, ii]
+            cp[rat] = num[r, k[rat], 0][:, ii, :] / w[rat][..., None]
+        if (~rat).any():  # cylinder neighbours: their curve from their r to their s
+            cp[~rat], w[~rat] = ofr.elevate_rational(*ofr.outer_curves(
+                fam.ruled, off.distance, top.upos[nb[~rat]], k[~rat]), DEG)
         B = bernstein_1d(DEG, t)
         hw = np.einsum("mi,ei,eid->emd", B, w, cp) / np.einsum("mi,ei->em", B, w)[..., None]
         # our side y = 0 at x = 1 - t follows the neighbour's curve at t
@@ -298,7 +318,9 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
     base_c = base_i + 3 * T
     base_d = base_c + 3 * R
     base_d2 = base_d + 9 * R
-    n_edges = base_d2 + 3 * A
+    K = int(top.ruled.sum())
+    base_d3 = base_d2 + 3 * A
+    n_edges = base_d3 + K
     poles = np.zeros((n_edges, DEG + 1, 3))
     weights = np.ones((n_edges, DEG + 1))
     ev = np.zeros((n_edges, 2), dtype=np.int64)
@@ -313,7 +335,7 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
 
     # mesh edges, per side (an id is written by each side; smooth edges take the
     # rational, then the planar, then the approximate side)
-    order = [top.approx, top.planar, top.rational]
+    order = [top.approx, top.planar, top.ruled, top.rational]
     for side in (0, 1):
         for cls in order:
             t = top.ef[:, side]
@@ -334,6 +356,9 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
                 p = _elevate_to(s.edge_cubics[e], DEG) + d * cn[t, 0][:, None, :]
                 w = np.ones((len(e), DEG + 1))
                 fwd = np.ones(len(e), dtype=bool)  # edge_cubics run along the edge already
+            elif cls is top.ruled:
+                p, w = ofr.elevate_rational(*ofr.outer_curves(fam.ruled, d, top.upos[t], k),
+                                            DEG)
             else:
                 a = top.apos[t]
                 p = part.faces.poles[a, k, :, 0]  # the face's side y = 0, r -> s
@@ -352,8 +377,8 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
     lsub = (kk + 1) % 3  # the sub-patch whose s-vertex is corner k
     for cls in order:
         sel = cls[tt]
-        if not sel.any():
-            continue
+        if cls is top.ruled or not sel.any():
+            continue  # (a cylinder element's offset is one face: no inner edges)
         t, k, l = tt[sel], kk[sel], lsub[sel]
         if cls is top.rational:
             p, w = curve(t, l, 0, "vw")
@@ -387,9 +412,19 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
         poles[dd] = vertices[W + at][:, None, :]
         degenerate[dd] = True
 
+    if K:  # the collapsed side of every cylinder face, at its apex
+        ue = fam.ruled.elements
+        dd = base_d3 + np.arange(K)
+        av = top.wedge[ue, fam.ruled.apex]
+        ev[dd] = np.stack([av, av], axis=1)
+        poles[dd] = vertices[av][:, None, :]
+        degenerate[dd] = True
+
     blocks = []
     if R:
         blocks.extend(_rational_blocks(off, top, base_i, base_c, base_d, single_face))
+    if K:
+        blocks.append(_ruled_block(off, top, base_d3))
     region = np.asarray(s.region)
     pl_el = pl[region[pl] < 0]  # planar elements outside planar regions: their own faces
     if len(pl_el):
@@ -563,3 +598,23 @@ def _approx_block(s, top, part, base_i, base_d2) -> FaceBlock:
     return FaceBlock(layout=BSplineLayout.bezier(DEG, DEG), poles=poles, weights=None,
                      loop_edges=loop, loop_forward=forward, pcurve_uv=_side_pcurves(forward),
                      element=tt, part=ll)
+
+
+def _ruled_block(off, top, base_d3) -> FaceBlock:
+    """One rational (1, 8) face per cylinder element (:mod:`.offset_ruled`): y = 0 its
+    ruling edge r0 → r1, x = 1 the edge r1 → apex, y = 1 collapsed at the apex, x = 0 the
+    edge apex → r0 (the outer edges of sub-patches apex, r0 and r1)."""
+    fam = off.family
+    s = fam.surface
+    ro = fam.ruled
+    num, den = ro.homogeneous(off.distance)
+    t, a = ro.elements, ro.apex
+    K = len(t)
+    r0, r1 = (a + 1) % 3, (a + 2) % 3
+    fwd = s.face_edge_forward
+    loop = np.stack([_own_side(top, s, t, a), _own_side(top, s, t, r0),
+                     base_d3 + np.arange(K), _own_side(top, s, t, r1)], axis=1)
+    forward = np.stack([fwd[t, a], fwd[t, r0], np.ones(K, bool), fwd[t, r1]], axis=1)
+    return FaceBlock(layout=BSplineLayout.bezier(1, ofr.DEG_Y), poles=num / den[..., None],
+                     weights=np.ascontiguousarray(den), loop_edges=loop, loop_forward=forward,
+                     pcurve_uv=_side_pcurves(forward), element=t, part=None)

@@ -17,6 +17,8 @@ are exactly the normal segments, so it meets the offset in the offset's own edge
 The base's boundary edge is therefore written in that parameter too (degree 10 rational,
 the same point set as the LN cubic), and its pcurve on the base face is the rational
 quadratic u = σ/(ρ + σ), v = 0 with (ρ, σ) = M⁻¹U(s) — the substitution (35) on that edge.
+The curved sides of cylinder elements (:mod:`.offset_ruled`) are written the same way: the
+base curve in the arc's parameter y (the face (O2) at d = 0) and the pcurve u = P/(P + Q).
 Boundary edges of planar elements keep their cubic and the wall is the translation
 (exact); those of fallback elements join the base cubic to the approximated offset curve
 with straight rulings (as approximate as that offset).
@@ -118,6 +120,29 @@ def thick_solid_description(surface, distance: float, name: str | None = None
         for k, (t, l) in enumerate(zip(t_of[rational].tolist(), l_of[rational].tolist(),
                                        strict=True)):
             conic[(t, l)] = h[k]
+    upos = np.full(surface.n_elements, -1)
+    upos[fam.ruled_elements] = np.arange(len(fam.ruled_elements))
+    ruled = upos[t_of] >= 0
+    if ruled.any():  # cylinder elements: their faces' parameter y on the curved sides
+        from .offset_ruled import elevate_rational, outer_curves
+
+        u, l_ = upos[t_of[ruled]], l_of[ruled]
+        P, W = elevate_rational(*outer_curves(fam.ruled, 0.0, u, l_), DEG)
+        Q, Pq = fam.ruled.phi[u, :, 0], fam.ruled.phi[u, :, 1]
+        rel = (l_ - fam.ruled.apex[u]) % 3
+        # fraction from the sub-patch's r along its outer edge (v = 0 on the base face)
+        frac = np.where((rel == 1)[:, None], Pq, Q[:, ::-1])
+        den = np.where((rel == 1)[:, None], Pq + Q, (Pq + Q)[:, ::-1])
+        h = np.stack([frac, np.zeros_like(frac), den], axis=-1)
+        fwd = surface.face_edge_forward[t_of[ruled], l_of[ruled]]
+        rev = ~fwd
+        P, W, h = P.copy(), W.copy(), h.copy()
+        P[rev], W[rev], h[rev] = P[rev, ::-1], W[rev, ::-1], h[rev, ::-1]
+        curved = rel != 0  # the ruling edge is linear in both: nothing to change
+        ids = base.boundary_edges[ruled]
+        b_poles[ids[curved]], b_weights[ids[curved]] = P[curved], W[curved]
+        for k in np.nonzero(curved)[0]:
+            conic[(int(t_of[ruled][k]), int(l_[k]))] = h[k]
     # rulings: base vertex -> offset vertex at every boundary vertex
     bv = np.unique(ev_b.ravel())
     bv_off = dict(zip(ev_b.ravel().tolist(), (off_v.ravel() + nVb).tolist(), strict=True))

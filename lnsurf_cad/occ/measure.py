@@ -90,16 +90,27 @@ def offset_backward_error(base_desc, offset_desc, distance: float, size: float,
             w = 0.1 + 0.7 * rng.dirichlet(np.ones(len(corners)))
             x, y = (w @ corners).tolist()
         _face_surface(blk, f).D0(x, y, p)
-        base_face = 3 * int(blk.element[f]) + int(blk.part[f])
-        proj = GeomAPI_ProjectPointOnSurf(p, _face_surface(base_block, _base_index(
-            base_block, base_face)))
-        if proj.NbPoints() == 0:
-            continue
-        u, v = proj.LowerDistanceParameters()
-        if u < -1e-9 or v < -1e-9 or u + v > 1 + 1e-9:
-            continue
-        worst = max(worst, abs(proj.LowerDistance() - abs(distance)))
+        # a face of one sub-patch, or of a whole element (the cylinder faces): the base
+        # sub-patch its point projects into
+        parts = [int(blk.part[f])] if blk.part is not None else [0, 1, 2]
+        dist = [_projected_distance(p, base_block, 3 * int(blk.element[f]) + k) for k in parts]
+        dist = [x for x in dist if x is not None]
+        if dist:
+            worst = max(worst, abs(min(dist) - abs(distance)))
     return worst / size
+
+
+def _projected_distance(p, base_block, base_face: int):
+    """Distance from p to base sub-patch ``base_face`` where p projects inside its
+    triangle, else None."""
+    proj = GeomAPI_ProjectPointOnSurf(p, _face_surface(base_block, _base_index(
+        base_block, base_face)))
+    if proj.NbPoints() == 0:
+        return None
+    u, v = proj.LowerDistanceParameters()
+    if u < -1e-9 or v < -1e-9 or u + v > 1 + 1e-9:
+        return None
+    return proj.LowerDistance()
 
 
 def solid_volume(shape) -> tuple[float, bool]:
