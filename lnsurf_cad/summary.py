@@ -42,8 +42,10 @@ def surface_figures(mesh, surface, exactness=None) -> dict:
             "not_regular": int(bad.sum()),
             "by_status": {STATUS_NAMES[k]: int(c) for k, c in enumerate(counts) if c},
             "exact_area_share": float(areas[exact].sum() / total),
+            "cylinder": int(info.get("ruled_elements", 0)),  # exact cylinder elements
         },
-        "edges": {"ln": int(kinds[0]), "hermite": int(kinds[1]), "crease": int(kinds[2])},
+        "edges": {"ln": int(kinds[0]), "hermite": int(kinds[1]), "crease": int(kinds[2]),
+                  "ln_crease": int(info.get("ln_crease_edges", 0))},
         "normals_changed": _normal_changes(mesh, info),
         "inserted_vertices": int(info.get("inserted_vertices", 0)),
         "flipped_edges": int(info.get("flipped_edges", 0)),
@@ -177,8 +179,9 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
     out += [f"  note        {n}" for n in figs["notes"]]
     status = ", ".join(f"{k} {c}" for k, c in el["by_status"].items())
     out.append(f"  elements    {el['total']} macro elements: {status}")
+    cyl = f", {el['cylinder']} of them cylinder pieces" if el.get("cylinder") else ""
     out.append(f"  exact       {el['ln']} LN elements ({100 * el['exact_area_share']:.1f}% of "
-               f"the area: linear normals, exact rational offsets), {el['fallback']} "
+               f"the area: linear normals, exact rational offsets{cyl}), {el['fallback']} "
                "fallback elements (G1, offsets approximated)")
     nc = figs["normals_changed"]
     if nc["vertices"]:
@@ -187,9 +190,11 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
                    + (f"; {nc['set_back']} corners set back around folds" if nc["set_back"]
                       else ""))
     if figs["creases"]["edges"]:
+        lnc = figs["edges"].get("ln_crease", 0)
         out.append(f"  creases     {figs['creases']['edges']} crease edges at "
                    f"{figs['creases']['vertices']} vertices: one shared C0 curve each, each "
-                   "side G1 to its own normals")
+                   "side G1 to its own normals"
+                   + (f"; {lnc} of the curves LN for both sides" if lnc else ""))
     for b, g in zip(bodies, gaps, strict=True):
         out.append(f"  body        '{b.name}': {b.n_faces} faces, edge gap {g:.1e} x size")
     ex = figs.get("exactness")

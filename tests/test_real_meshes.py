@@ -39,6 +39,9 @@ TESSELLATIONS = [
 # 20 minutes to write and read back; its offset faces come from the same code as those of
 # the other inputs, and benchmarks/bench_real.py measures them
 BASE_ONLY = {"bunny.ply"}
+# the issue's 95 % of the area with exact offsets, where it is reached (measured 98.8 % and
+# 98.9 % on 2026-12-22: planar regions, LN crease curves and exact cylinder elements)
+MIN_EXACT_SHARE = {"featuretype.STEP@0.01": 0.95, "featuretype.STEP@0.002": 0.95}
 # known to leave folded elements (measured; the issue stays open for them)
 KNOWN_FOLDS = {
     "turbine_blend_crop.obj": "a degenerate CAD blend (faces of 1e-6 x the median area, given "
@@ -133,6 +136,12 @@ def test_real_input_gives_a_valid_g1_surface_and_offset(case, tmp_path, capsys):
     if with_offset:
         off = figs["offsets"][0]
         assert 0.0 <= off["exact_area_share"] <= 1.0 and off["forward_error"] <= 1e-12
+    key = case[1] if case[0] == "mesh" else f"{case[1]}@{case[2]:g}" + (
+        "" if case[4] == "obj" else f".{case[4]}")
+    if key in MIN_EXACT_SHARE:
+        assert figs["elements"]["exact_area_share"] >= MIN_EXACT_SHARE[key]
+        assert figs["offsets"][0]["exact_area_share"] >= MIN_EXACT_SHARE[key]
+        assert figs["offsets"][0]["cylinder_elements"] > 0
 
 
 def test_fold_over_sliver_of_a_scan_is_flipped_away(tmp_path, capsys):

@@ -315,3 +315,35 @@ def test_thick_solid_over_cylinder_elements_is_exact(sign):
     volume, valid = solid_volume(build_shell(desc))
     exact = steiner_volume(surface, d)
     assert valid and volume > 0 and abs(volume - exact) <= 1e-9 * exact
+
+
+def test_command_line_reports_cylinder_elements_and_writes_their_exact_offsets(tmp_path, capsys):
+    """`lnsurf-cad interpolate` on the holed block: the summary (and its JSON) counts the
+    cylinder elements and the LN crease curves, the offset is exact on all of the area, and
+    the STEP file reads back as valid shells."""
+    import json
+
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    from lnsurf_cad.cli import main
+    from lnsurf_cad.mesh import write_obj
+    from lnsurf_cad.occ import read_step
+
+    mesh, (_R, _t, s) = _holed_block(51)
+    src = tmp_path / "holed.obj"
+    write_obj(src, mesh, keep_quads=False)
+    out, js = tmp_path / "out.step", tmp_path / "s.json"
+    d = 0.02 * s
+    assert main(["interpolate", str(src), "-o", str(out), "--offset", repr(d),
+                 "--summary-json", str(js)]) == 0
+    text = capsys.readouterr().out
+    figs = json.loads(js.read_text())
+    n = figs["elements"]["cylinder"]
+    assert n > 0 and f"{n} of them cylinder pieces" in text
+    assert figs["edges"]["ln_crease"] > 0 and "LN for both sides" in text
+    off = figs["offsets"][0]
+    assert off["cylinder_elements"] == n and off["exact_area_share"] == 1.0
+    assert off["approximate_elements"] == 0 and off["forward_error"] <= 1e-12
+    shapes = dict(read_step(out))
+    assert {"base", f"offset {d:g}"} <= set(shapes)
+    assert all(BRepCheck_Analyzer(sh).IsValid() for sh in shapes.values())
