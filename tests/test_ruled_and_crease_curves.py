@@ -347,3 +347,62 @@ def test_command_line_reports_cylinder_elements_and_writes_their_exact_offsets(t
     shapes = dict(read_step(out))
     assert {"base", f"offset {d:g}"} <= set(shapes)
     assert all(BRepCheck_Analyzer(sh).IsValid() for sh in shapes.values())
+
+
+def _filleted_box(seed):
+    """A 3 × 2 × 1 box with every edge filleted (radius 0.3) as OCCT tessellates it:
+    planes, cylinder fillets tangent to them across their ruling edges and sphere
+    corners next to the fillets' curved sides -- no crease at all."""
+    pytest.importorskip("OCP")
+    from OCP.BRepFilletAPI import BRepFilletAPI_MakeFillet
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    from lnsurf_cad.mesh import Mesh
+    from lnsurf_cad.occ import tessellate
+
+    box = BRepPrimAPI_MakeBox(3.0, 2.0, 1.0).Shape()
+    fillet = BRepFilletAPI_MakeFillet(box)
+    ex = TopExp_Explorer(box, TopAbs_EDGE)
+    while ex.More():
+        fillet.Add(0.3, TopoDS.Edge_s(ex.Current()))
+        ex.Next()
+    raw = tessellate(fillet.Shape(), 0.01, 0.5)
+    R, t, s = random_similarity(seed)
+    return Mesh(raw.vertices * s @ R.T + t, raw.normals @ R.T, raw.faces), s
+
+
+@pytest.mark.parametrize("seed", [61, 62])
+def test_filleted_box_is_exact_everywhere_with_exact_offsets(seed):
+    """Measured 57.9 % exact before the cylinder elements (2026-12-22), 100 % now: the
+    fillets meet the planes G¹ across their straight sides and the sphere corners across
+    their curved ones, and the offset is exact rational everywhere (OCCT backward check)."""
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    from lnsurf_cad.checks import measure_ln
+    from lnsurf_cad.ln.build import interpolate_ln
+    from lnsurf_cad.ln.offset import forward_error, offset_family
+    from lnsurf_cad.mesh import clean_mesh
+    from lnsurf_cad.occ import build_shell, make_solid
+    from lnsurf_cad.occ.measure import offset_backward_error
+
+    mesh, s = _filleted_box(seed)
+    surface = interpolate_ln(clean_mesh(mesh))
+    size = surface.bbox_diagonal()
+    assert not np.asarray(surface.crease_edges, bool).any()
+    assert surface.exact_area_share() == 1.0 and surface.info["ruled_elements"] > 0
+    ex = measure_ln(surface)
+    assert ex.interpolation_error <= 1e-12 and ex.normal_angle <= 1e-10
+    assert ex.g1_angle <= 1e-9 and ex.ln_angle <= 1e-9 and ex.position_gap <= 1e-12
+    base = surface.to_shell_description()
+    assert BRepCheck_Analyzer(make_solid(build_shell(base))).IsValid()
+    fam = offset_family(surface)
+    assert not fam.approximate.any() and len(fam.ruled_elements) == surface.info["ruled_elements"]
+    for d in (0.1 * s, -0.1 * s):  # (the fillets' radius is 0.3 s: both offsets regular)
+        off = fam.at(d)
+        assert forward_error(off)[0] <= 1e-11
+        desc = off.to_shell_description("offset")
+        assert desc.is_closed and BRepCheck_Analyzer(build_shell(desc)).IsValid()
+        assert offset_backward_error(base, desc, d, size, samples=400, seed=seed) <= 1e-11
