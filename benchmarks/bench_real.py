@@ -1,7 +1,8 @@
 """Real meshes made by others through ``lnsurf-cad interpolate`` with default options.
 
-For every mesh of ``samples/real`` and OCCT tessellations of its STEP parts (per-corner
-normals, as a CAD system's export), run the command line with one offset (1 % of the
+For every mesh of ``samples/real``, OCCT tessellations of its STEP parts and of the small
+machined parts of ``lnsurf_cad.occ.sample_parts`` (per-corner normals, as a CAD system's
+export), run the command line with one offset (1 % of the
 model size) and print one table row: triangles, time, exact share of the area (base, and
 offset), fallback elements, inserted vertices, creases, STEP size, and whether anything
 stayed folded.  Writes ``benchmarks/results/real_meshes.md``.
@@ -34,7 +35,11 @@ PARTS = [("ec_turbine-A.stp", 0.01, 0.5), ("bug28366_fuselage.stp", 0.01, 0.5),
          ("ec_soapbox-A.stp", 0.002, 0.3), ("featuretype.STEP", 0.002, 0.3),
          # CAD shapes of samples/occ; STL: no normals (estimated), as from a slicer
          ("Ball.brep", 0.01, 0.5), ("wing.brep", 0.005, 0.4), ("shell1.brep", 0.01, 0.5),
-         ("ec_turbine-A.stp", 0.01, 0.5, "stl"), ("wing.brep", 0.01, 0.5, "stl")]
+         ("ec_turbine-A.stp", 0.01, 0.5, "stl"), ("wing.brep", 0.01, 0.5, "stl"),
+         # small machined parts built with OCCT (lnsurf_cad.occ.sample_parts)
+         ("made:holed_block", 0.01, 0.5), ("made:filleted_box", 0.01, 0.5),
+         ("made:filleted_boss", 0.01, 0.5), ("made:cone_on_block", 0.01, 0.5),
+         ("made:torus", 0.01, 0.5), ("made:sphere_with_hole", 0.01, 0.5)]
 QUICK = {"fuze.obj", "bunny_ipc.ply", "featuretype.ply", ("bug28366_fuselage.stp", 0.01),
          ("featuretype.STEP", 0.01)}
 
@@ -45,8 +50,15 @@ def tessellation(tmp: str, part: str, rel: float, ang: float, fmt: str = "obj") 
     from lnsurf_cad.occ import tessellate
     from lnsurf_cad.occ.sampling import read_shape
 
-    folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
-    mesh = tessellate(read_shape(os.path.join(folder, part)), rel, ang)
+    if part.startswith("made:"):
+        from lnsurf_cad.occ.sample_parts import PARTS as MADE
+
+        part = part[5:]
+        shape = MADE[part]()
+    else:
+        folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
+        shape = read_shape(os.path.join(folder, part))
+    mesh = tessellate(shape, rel, ang)
     path = os.path.join(tmp, f"{os.path.splitext(part)[0]}-{rel:g}.{fmt}")
     if fmt == "stl":
         import trimesh

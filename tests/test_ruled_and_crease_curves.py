@@ -100,23 +100,18 @@ def test_crease_curve_with_wrong_lengths_is_refused():
 
 
 def _holed_block(seed, deflection=0.01):
-    """A 4 × 3 × 1 block with a through hole (radius 0.6) and a boss (radius 0.5, height
-    0.7) on top, tessellated by OCCT (per-face normals), moved by a random similarity."""
-    pytest.importorskip("OCP")
-    from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut, BRepAlgoAPI_Fuse
-    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder
-    from OCP.gp import gp_Ax2, gp_Dir, gp_Pnt
+    """:func:`lnsurf_cad.occ.sample_parts.holed_block` tessellated by OCCT (per-face
+    normals), moved by a random similarity."""
+    return _tessellated("holed_block", seed, deflection)
 
+
+def _tessellated(name, seed, deflection=0.01):
+    pytest.importorskip("OCP")
     from lnsurf_cad.mesh import Mesh
     from lnsurf_cad.occ import tessellate
+    from lnsurf_cad.occ.sample_parts import PARTS
 
-    block = BRepPrimAPI_MakeBox(gp_Pnt(0, 0, 0), 4.0, 3.0, 1.0).Shape()
-    hole = BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(1.2, 1.5, -1), gp_Dir(0, 0, 1)), 0.6,
-                                    3.0).Shape()
-    boss = BRepPrimAPI_MakeCylinder(gp_Ax2(gp_Pnt(2.9, 1.5, 1.0), gp_Dir(0, 0, 1)), 0.5,
-                                    0.7).Shape()
-    shape = BRepAlgoAPI_Fuse(BRepAlgoAPI_Cut(block, hole).Shape(), boss).Shape()
-    raw = tessellate(shape, deflection, 0.5)
+    raw = tessellate(PARTS[name](), deflection, 0.5)
     R, t, s = random_similarity(seed)
     return Mesh(raw.vertices * s @ R.T + t, raw.normals @ R.T, raw.faces), (R, t, s)
 
@@ -350,28 +345,11 @@ def test_command_line_reports_cylinder_elements_and_writes_their_exact_offsets(t
 
 
 def _filleted_box(seed):
-    """A 3 × 2 × 1 box with every edge filleted (radius 0.3) as OCCT tessellates it:
-    planes, cylinder fillets tangent to them across their ruling edges and sphere
-    corners next to the fillets' curved sides -- no crease at all."""
-    pytest.importorskip("OCP")
-    from OCP.BRepFilletAPI import BRepFilletAPI_MakeFillet
-    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
-    from OCP.TopAbs import TopAbs_EDGE
-    from OCP.TopExp import TopExp_Explorer
-    from OCP.TopoDS import TopoDS
-
-    from lnsurf_cad.mesh import Mesh
-    from lnsurf_cad.occ import tessellate
-
-    box = BRepPrimAPI_MakeBox(3.0, 2.0, 1.0).Shape()
-    fillet = BRepFilletAPI_MakeFillet(box)
-    ex = TopExp_Explorer(box, TopAbs_EDGE)
-    while ex.More():
-        fillet.Add(0.3, TopoDS.Edge_s(ex.Current()))
-        ex.Next()
-    raw = tessellate(fillet.Shape(), 0.01, 0.5)
-    R, t, s = random_similarity(seed)
-    return Mesh(raw.vertices * s @ R.T + t, raw.normals @ R.T, raw.faces), s
+    """:func:`lnsurf_cad.occ.sample_parts.filleted_box` as OCCT tessellates it: planes,
+    cylinder fillets tangent to them across their ruling edges and sphere corners next
+    to the fillets' curved sides -- no crease at all."""
+    mesh, (_R, _t, s) = _tessellated("filleted_box", seed)
+    return mesh, s
 
 
 @pytest.mark.parametrize("seed", [61, 62])
@@ -406,3 +384,31 @@ def test_filleted_box_is_exact_everywhere_with_exact_offsets(seed):
         desc = off.to_shell_description("offset")
         assert desc.is_closed and BRepCheck_Analyzer(build_shell(desc)).IsValid()
         assert offset_backward_error(base, desc, d, size, samples=400, seed=seed) <= 1e-11
+
+
+@pytest.mark.parametrize("seed", [71, 72, 73])
+def test_sphere_with_a_hole_is_exact_everywhere(seed):
+    """A sphere with a cylindrical through hole as OCCT tessellates it (measured 71.0 %
+    exact before the cylinder elements, 76.9 % with the gap limit of 1e-10 that OCCT's
+    normals, consistent only to ~1e-7, exceed; 100 % now): the rims' LN crease curves
+    stand off the cylinder pieces (R1) by the measured gap, within RULED_GAP, and the
+    offsets are exact on all of the area within that gap."""
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    from lnsurf_cad.checks import measure_ln
+    from lnsurf_cad.ln.build import RULED_GAP, interpolate_ln
+    from lnsurf_cad.ln.offset import forward_error, offset_family
+    from lnsurf_cad.mesh import clean_mesh
+    from lnsurf_cad.occ import build_shell
+
+    mesh, (_R, _t, s) = _tessellated("sphere_with_hole", seed)
+    surface = interpolate_ln(clean_mesh(mesh))
+    assert surface.exact_area_share() == 1.0
+    assert surface.info["ruled_elements"] > 0 and surface.info["ln_crease_edges"] > 0
+    ex = measure_ln(surface)
+    assert ex.g1_angle <= 1e-9 and ex.ln_angle <= 1e-9 and ex.normal_angle <= 1e-10
+    fam = offset_family(surface)
+    assert not fam.approximate.any()
+    off = fam.at(0.03 * s)
+    assert forward_error(off)[0] <= RULED_GAP  # (the rims' gap, see the docstring)
+    assert BRepCheck_Analyzer(build_shell(off.to_shell_description("offset"))).IsValid()

@@ -501,7 +501,7 @@ def _solve_ln(st: _State, tris: np.ndarray, repair: bool):
     return p, pn, status, resid, jmin, alpha
 
 
-RULED_GAP = 1e-10  # (R1) this far from the element's edge curves (× size): not used
+RULED_GAP = 1e-9  # (R1) this far from the element's edge curves (× size): not used
 
 
 def _ruled_elements(st: _State, tris: np.ndarray, fixed: np.ndarray, res) -> None:

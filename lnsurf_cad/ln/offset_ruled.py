@@ -133,12 +133,22 @@ def ruled_offsets(surface, elements: np.ndarray, apex: np.ndarray) -> RuledOffse
     w /= np.linalg.norm(w, axis=1, keepdims=True)
     h = np.einsum("ktd,kd->kt", V3, w)  # (K, 3)
     hr0, hr1, ha = h[k, r0], h[k, r1], h[k, apex]
-    # σ_k: the element's edge r0 → apex (its LN edge cubic) minus its linear part along ŵ
-    e = surface.face_edges[t, r1]  # the outer edge of sub-patch r1 runs apex → r0
-    cub = surface.edge_cubics[e]
-    cub = np.where(surface.face_edge_forward[t, r1][:, None, None], cub[:, ::-1], cub)
-    lin = hr0[:, None] + np.arange(4)[None] / 3.0 * (ha - hr0)[:, None]
-    sigma = cub - lin[..., None] * w[:, None]
+    # σ_k: a curved edge of the element (its LN edge cubic) minus its linear part along
+    # ŵ -- the edge r0 → apex, or r1 → apex where that one is a crease: a crease curve
+    # is LN for both sides and may stand off (R1) by the element's measured gap, and its
+    # offset edge is the element's own, while a smooth edge's is shared
+    crease = np.asarray(surface.crease_edges, bool)
+    e0 = surface.face_edges[t, r1]  # the outer edge of sub-patch r1 runs apex → r0
+    e1 = surface.face_edges[t, r0]  # the outer edge of sub-patch r0 runs r1 → apex
+    c0 = surface.edge_cubics[e0]
+    c0 = np.where(surface.face_edge_forward[t, r1][:, None, None], c0[:, ::-1], c0)
+    c1 = surface.edge_cubics[e1]
+    c1 = np.where(surface.face_edge_forward[t, r0][:, None, None], c1, c1[:, ::-1])
+    use1 = (crease[e0] & ~crease[e1])[:, None, None]
+    k3 = np.arange(4)[None] / 3.0
+    lin0 = (hr0[:, None] + k3 * (ha - hr0)[:, None])[..., None] * w[:, None]
+    lin1 = (hr1[:, None] + k3 * (ha - hr1)[:, None])[..., None] * w[:, None]
+    sigma = np.where(use1, c1 - lin1, c0 - lin0)
     a_hat = Am / np.linalg.norm(Am, axis=1, keepdims=True)
     b_hat = Bm / np.linalg.norm(Bm, axis=1, keepdims=True)
     U, W = standard_arc(a_hat, b_hat)  # (K, 3, 3), (K, 3)

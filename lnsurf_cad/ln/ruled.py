@@ -38,6 +38,7 @@ from .boundary import PARALLEL_SIN
 from .elements import certify_patches, sub_patch_normals
 
 RULING_SIN = 1e-11  # |ruling chord × ŵ| / |chord| above this: not on one ruling
+LENGTH_TOL = 1e-10  # relative difference of the ruling corners' normal lengths allowed
 
 
 def _unit(x):
@@ -84,7 +85,9 @@ def ruled_apex(V3: np.ndarray, cn: np.ndarray, corner_scale: np.ndarray) -> np.n
         distinct = ws > 1e-6
         chord = V3[:, r1] - V3[:, r0]
         on_ruling = (np.linalg.norm(np.cross(_unit(chord), _unit(w)), axis=1) < RULING_SIN)
-        same = np.abs(corner_scale[:, r0] - corner_scale[:, r1]) <= 1e-12 * np.abs(
+        # (lengths set along a crease line's forest are products of solved ratios: equal
+        # ones agree to ~1e-11; the field's direction then errs by as little)
+        same = np.abs(corner_scale[:, r0] - corner_scale[:, r1]) <= LENGTH_TOL * np.abs(
             corner_scale[:, r0])
         apex[par & distinct & on_ruling & same & (apex < 0)] = a
     return apex
