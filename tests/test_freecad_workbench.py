@@ -104,12 +104,30 @@ def _run(cmd, env, timeout, log_name) -> tuple[dict, str]:
     return report, log
 
 
+def _holed_block_obj(folder: Path) -> str | None:
+    """The holed block of lnsurf_cad.occ.sample_parts as OCCT tessellates it, written as
+    OBJ for FreeCAD's Python (which has no OCP); None without OCP."""
+    try:
+        from lnsurf_cad.mesh import write_obj
+        from lnsurf_cad.occ import tessellate
+        from lnsurf_cad.occ.sample_parts import holed_block
+    except ImportError:
+        return None
+    path = folder / "holed_block.obj"
+    write_obj(path, tessellate(holed_block(), 0.01, 0.5), keep_quads=False)
+    return str(path)
+
+
 @pytest.fixture(scope="module")
 def headless(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fc_headless")
     home, work = _home(tmp), tmp / "work"
     work.mkdir()
-    env = _env(home, work, tmp / "result.json", LNSURF_WATCHDOG=420)
+    extra = {}
+    holed = _holed_block_obj(work)
+    if holed:
+        extra["LNSURF_HOLED_OBJ"] = holed
+    env = _env(home, work, tmp / "result.json", LNSURF_WATCHDOG=420, **extra)
     report, log = _run([FREECADCMD, str(SCRIPTS / "headless_check.py")], env, 440,
                        "freecad_headless.log")
     (_artifacts() / "freecad_headless.json").write_text(json.dumps(report, indent=1))
@@ -226,6 +244,17 @@ def test_library_errors_are_one_line_and_invalid(headless):
     assert "(AllowFolds)" not in mesh_case["Status"]
     assert mesh_case["Status"].startswith("ok; normals estimated")
     assert report["from_mesh"]["shape_valid"] and report["from_mesh"]["g1_angle_shape"] <= 1e-8
+
+
+def test_cylinder_offsets_in_freecad(headless):
+    """The cylinder elements' exact offsets, one rational (1, 8) face each, built on
+    FreeCAD's Part, at distance d from the base, and written to STEP."""
+    pytest.importorskip("OCP")
+    report, _ = headless
+    info = report["cylinder_offsets"]
+    assert info["valid"] and info["shape_valid"] and info["step_valid"]
+    assert info["cylinder_faces"] >= 40 and info["step_cylinder_faces"] == info["cylinder_faces"]
+    assert info["distance_error"] <= 1e-9 and info["distance_points"] > 0
 
 
 def test_offsets(headless):

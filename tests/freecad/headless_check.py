@@ -182,6 +182,41 @@ def check_crease_blends(R, features, export, doc):
         doc.removeObject(o.Name)
 
 
+def check_cylinder_offsets(R, features, export, doc):
+    """A block with a through hole and a boss as OCCT tessellates it (written by the test
+    runner, which has OCP: LNSURF_HOLED_OBJ): its cylinder triangles are exact LN
+    elements and their offsets one rational (1, 8) face each, in the feature's Shape and
+    in the STEP, at distance d from the base."""
+    import Part
+
+    path = os.environ.get("LNSURF_HOLED_OBJ")
+    if not path:
+        return
+    base = features.makeLNSurface(source_file=path, doc=doc, name="HoledBlock")
+    d = 0.05
+    off = features.makeLNOffset(base, d, name="HoledBlockOffset")
+    cyl = [f for f in off.Shape.Faces if isinstance(f.Surface, Part.BSplineSurface)
+           and (f.Surface.UDegree, f.Surface.VDegree) == (1, 8)]
+    info = {"valid": off.isValid(), "shape_valid": off.Shape.isValid(), "cylinder_faces": len(cyl),
+            "Status": off.Status}
+    info["distance_error"], info["distance_points"] = C.offset_distance_error(
+        Part.Compound(cyl), base.Shape, d, faces=40)
+    step = os.path.join(TMP, "holed_offset.step")
+    export.export_step([off], step)
+    back = Part.read(step)
+    info["step_valid"] = back.isValid()
+    info["step_cylinder_faces"] = sum(
+        1 for f in back.Faces if isinstance(f.Surface, Part.BSplineSurface)
+        and (f.Surface.UDegree, f.Surface.VDegree) == (1, 8))
+    R["cylinder_offsets"] = info
+    if not (info["valid"] and info["shape_valid"] and info["cylinder_faces"] >= 40
+            and info["distance_error"] <= 1e-9 and info["step_valid"]
+            and info["step_cylinder_faces"] == info["cylinder_faces"]):
+        R.fail(f"cylinder offsets: {info}")
+    for o in (off, base):
+        doc.removeObject(o.Name)
+
+
 def check_offsets(R, features, base, v):
     info = {"available": OFFSET_AVAILABLE}
     R["offset"] = info
@@ -597,6 +632,8 @@ def main(R):
     if OFFSET_AVAILABLE:
         R.step("check_crease_blends")
         check_crease_blends(R, features, export, doc)
+        R.step("check_cylinder_offsets")
+        check_cylinder_offsets(R, features, export, doc)
     R.step("check_thicken")
     thick = check_thicken(R, from_file)
     R.step("check_linnor")
