@@ -423,85 +423,10 @@ def offset_family(surface, ruled: bool = True) -> OffsetFamily:
     )
     object.__setattr__(fam, "base_error", _base_self_check(fam) if R else 0.0)
     if ruled:
-        object.__setattr__(fam, "ruled", _cylinder_offsets(surface, rat))
+        from .offset_ruled import cylinder_offsets
+
+        object.__setattr__(fam, "ruled", cylinder_offsets(surface, rat))
     return fam
-
-
-RULED_CHECK = 1e-9  # (O2) at d = 0 and d = size this far from x + d·N̂ (× size): not used
-
-
-def cylinder_elements(surface, rational: np.ndarray):
-    """The cylinder elements of :mod:`.ruled` whose offsets (O2) can be shared with their
-    neighbours: (elements, apex corners).  Their ruling edge (straight, constant normal)
-    must not border a rational element, whose exact edge curve has another parameter."""
-    from .ruled import ruled_apex
-
-    s = surface
-    T = s.n_elements
-    apex = ruled_apex(s.vertices[s.faces], s.corner_normals, s.normal_scale)
-    det = sub_patch_normal_dets(s).reshape(-1, 3).min(axis=1)
-    cand = (apex >= 0) & np.asarray(s.exact, bool) & (det < PARABOLIC_DET)
-    cand &= ~planar_elements(s)
-    if s.region is not None:
-        cand &= np.asarray(s.region) < 0
-    if not cand.any():
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    from ..mesh import edge_face_table
-
-    ef = edge_face_table(s.face_edges, len(s.edges))
-    is_rat = np.zeros(T, bool)
-    is_rat[rational] = True
-    t = np.nonzero(cand)[0]
-    e = s.face_edges[t, apex[t]]
-    other = np.where(ef[e, 0] == t, ef[e, 1], ef[e, 0])
-    crease = np.asarray(s.crease_edges, bool)[e]
-    ok = (other < 0) | crease | ~is_rat[np.maximum(other, 0)]
-    return t[ok], apex[t[ok]]
-
-
-def _cylinder_offsets(surface, rational):
-    from .offset_ruled import ruled_offsets
-
-    t, apex = cylinder_elements(surface, rational)
-    if len(t) == 0:
-        return None
-    ro = ruled_offsets(surface, t, apex)
-    size = max(surface.bbox_diagonal(), 1e-300)
-    good = ruled_self_check(surface, ro, size) <= RULED_CHECK * size
-    if not good.all():
-        if not good.any():
-            return None
-        ro = ruled_offsets(surface, t[good], apex[good])
-    return ro
-
-
-def ruled_self_check(surface, ro, size: float, samples: int = 6, seed: int = 2,
-                     distances=None):
-    """(K,) max |x_d − (x + d·N̂)| of the cylinder offsets (O2) at random square points,
-    for d = 0 and d = size by default (the base patches' own normals: (R1) against the
-    written base)."""
-    xy = np.random.default_rng(seed).random((samples, 2)) * 0.98 + 0.01
-    rst, sub = _sub_patch_parameters(ro.base_parameters(xy))
-    K = len(ro.elements)
-    P = surface.patches[ro.elements[:, None], sub]  # (K, M, 15, 3)
-    x = np.einsum("kmn,kmnd->kmd", tri_basis(4, rst), P)
-    N = np.einsum("kmj,kmjd->kmd", rst, surface.patch_normals[ro.elements[:, None], sub])
-    n = N / np.linalg.norm(N, axis=-1, keepdims=True)  # the linear field (LN: the normal)
-    err = np.zeros(K)
-    for d in (0.0, size) if distances is None else distances:
-        err = np.maximum(err, np.linalg.norm(ro.evaluate(d, xy) - (x + d * n), axis=-1)
-                         .max(axis=1))
-    return err
-
-
-def _sub_patch_parameters(u: np.ndarray):
-    """Clough–Tocher sub-patch l and its (r, s, t) for element barycentrics u (..., 3):
-    sub-patch l has corners v[l+1], v[l+2] and the centre."""
-    l = np.argmin(u, axis=-1)
-    ul = np.take_along_axis(u, l[..., None], -1)[..., 0]
-    a = np.take_along_axis(u, ((l + 1) % 3)[..., None], -1)[..., 0] - ul
-    b = np.take_along_axis(u, ((l + 2) % 3)[..., None], -1)[..., 0] - ul
-    return np.stack([a, b, 3 * ul], axis=-1), l
 
 
 def forward_error(off: LNOffset, samples: int = 6, seed: int = 1):
@@ -523,6 +448,8 @@ def forward_error(off: LNOffset, samples: int = 6, seed: int = 1):
     size = max(s.bbox_diagonal(), 1e-300)
     ruled = getattr(off.family, "ruled", None)
     if ruled is not None:  # the cylinder elements' faces (O2) at this distance
+        from .offset_ruled import ruled_self_check
+
         err = max(err, float(ruled_self_check(s, ruled, size, samples, seed + 1,
                                               distances=(off.distance,)).max()))
     return err / max(size, abs(off.distance)), err
