@@ -36,7 +36,7 @@ __all__ = [
 
 def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: bool = False,
                 progress=None, curvature_weights: bool = True, merge_grids: bool = True,
-                fallback: bool = True, linnor_split: str = "needed"):
+                fallback: bool = True, linnor_split: str = "needed", edge_splits: bool = True):
     """Interpolate a mesh's vertices and normals by a G¹ spline surface.
 
     Args:
@@ -55,6 +55,9 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
         linnor_split: (linnor) "needed": split facets into cubic pieces where the
             tangent or interior systems are inconsistent (G¹ to round-off); "none":
             Peters' one patch per facet; "all": split every facet.
+        edge_splits: (ln) insert vertices on smooth edges whose LN cubic is unusable
+            where that makes more of the area exact (the surface then passes through
+            points of its own edge curves besides the mesh's vertices).
 
     Returns:
         :class:`lnsurf_cad.ln.surface.LNSurface` or
@@ -80,4 +83,4 @@ def interpolate(mesh, method: str = "ln", *, repair: bool = True, allow_folds: b
 
     mesh = clean_mesh(mesh)  # idempotent; meshes built from arrays get cleaned here
     return interpolate_ln(mesh, repair=repair, allow_folds=allow_folds, progress=progress,
-                          fallback=fallback)
+                          fallback=fallback, edge_splits=edge_splits)

@@ -5,6 +5,8 @@ without normals.  Every case runs under a random similarity."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from shapes import random_similarity
@@ -199,3 +201,30 @@ def test_exact_normals_next_to_caps_of_a_cad_tessellation_are_kept():
         changed += int((mine @ given[0]).min() < np.cos(np.radians(1.0)))
     assert changed == 0
     assert any("false crease is gone" in n for n in m.notes), m.notes
+
+
+def test_vertices_inserted_on_unusable_edges_raise_the_exact_share(monkeypatch):
+    """bug28366_fuselage.stp (samples/real) as OCCT tessellates it: smooth edges whose LN
+    cubic runs backwards next to fallback elements get a vertex on their curve; the
+    exact share rises (measured 25.2 → 33.6 %) with no fold, every input vertex and
+    normal is kept, and the surface stays G¹."""
+    pytest.importorskip("OCP")
+    import lnsurf_cad.ln.build as build
+    from lnsurf_cad.checks import measure_ln
+    from lnsurf_cad.mesh import clean_mesh
+    from lnsurf_cad.occ import tessellate
+    from lnsurf_cad.occ.sampling import read_shape
+
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        "samples", "real", "bug28366_fuselage.stp")
+    mesh = clean_mesh(tessellate(read_shape(path), 0.01, 0.5))
+    with_splits = build.interpolate_ln(mesh)
+    monkeypatch.setattr(build, "EDGE_SPLIT_ROUNDS", 0)
+    without = build.interpolate_ln(mesh)
+    assert with_splits.exact_area_share() >= without.exact_area_share() + 0.05
+    assert with_splits.info["inserted_vertices"] > without.info["inserted_vertices"]
+    n = len(mesh.vertices)
+    assert np.array_equal(with_splits.vertices[:n], np.asarray(mesh.vertices, float))
+    ex = measure_ln(with_splits)
+    assert ex.interpolation_error <= 1e-12 and ex.normal_angle <= 1e-10
+    assert ex.g1_angle <= 1e-8 and ex.position_gap <= 1e-12

@@ -62,7 +62,7 @@ def bisect_elements(mesh, st, elements: np.ndarray):
         chosen.append(e)
     if not chosen:
         return mesh, 0
-    return _split_edges(mesh, st, np.array(chosen, dtype=np.int64))
+    return split_edges(mesh, st, np.array(chosen, dtype=np.int64))
 
 
 def _midpoints(st, split, n0, n1):
@@ -83,8 +83,9 @@ def _midpoints(st, split, n0, n1):
     return c + np.where(crease[:, None], across, along_n)
 
 
-def _split_edges(mesh, st, split):
-    """Split exactly the given edges (no face has two of them)."""
+def split_edges(mesh, st, split):
+    """Split exactly the given edges (no face has two of them) at their midpoints
+    (:func:`_midpoints`), with the normal fields there; (new mesh, vertices inserted)."""
     faces, V, cn = st.faces, st.V, st.cn
     nV = len(V)
     mid_index = np.full(len(st.edges), -1)

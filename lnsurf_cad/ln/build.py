@@ -38,7 +38,7 @@ import numpy as np
 
 from ..errors import ConstructionError, name_places
 from . import edges as ek
-from .bisect import bisect_elements
+from .bisect import bisect_elements, split_edges
 from .corner_symmetry import symmetric_cubics
 from .crease_curves import crease_ln_cubics, crease_scales
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
@@ -222,7 +222,7 @@ class _State:
 
 
 def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, progress=None,
-                   fallback: bool = True):
+                   fallback: bool = True, edge_splits: bool = True):
     """G¹ spline surface interpolating the mesh vertices and normals exactly.
 
     Args:
@@ -235,6 +235,9 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         progress: optional callable(stage: str, fraction: float) for progress bars.
         fallback: build G¹ fallback elements where LN elements cannot be regular; False
             keeps the paper's scheme only (such elements stay folded or failed).
+        edge_splits: insert vertices on smooth edges whose LN cubic is unusable, where
+            that makes more of the area exact (:func:`_edge_split_rounds`); the scan
+            pipeline, which places its own vertices on the scan, turns it off.
 
     Returns:
         The :class:`LNSurface`; ``surface.exact`` marks the LN elements.
@@ -273,8 +276,15 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
             break
         inserted += n
     # the round with the fewest folds (inserting vertices can make it worse)
+    split_on_edges = edge_splits
+    edge_splits = 0
+    if fallback and split_on_edges and best.n_bad == 0:
+        before = best.inserted
+        best = _edge_split_rounds(best, repair, report)
+        edge_splits = best.inserted - before
     best, last = _last_resort(best, first, fallback, repair, report)
     _, mesh, st, out, exact, counts, fb, region, regions, rejected, inserted, reverted = best
+    inserted -= edge_splits
     in_region = region >= 0
     out.status[in_region] = PLANAR_REGION
     exact = exact | in_region
@@ -296,6 +306,11 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if reverted:
         notes.insert(0, f"{reverted} normals set back to their estimate at the vertices of "
                         "elements that folded with the normals chosen for the edge curves")
+    if edge_splits:
+        notes.insert(0, f"{edge_splits} vertices inserted on smooth edges whose LN cubic LN "
+                        "elements cannot use (it runs backwards, or Lemma 5 has no solution), "
+                        "on the edge curve with its normal there; the input vertices and "
+                        "normals are kept")
     if inserted:
         notes.insert(0, f"{inserted} vertices inserted (longest-edge bisection of elements "
                         "that folded; the input vertices and normals are kept)")
@@ -309,8 +324,9 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         jacobian_min=out.jmin, notes=tuple(notes), corner_normals=st.cn, exact=exact,
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
-        info=dict(input_vertices=n_input, inserted_vertices=inserted + edits.ears,
-                  split_ears=edits.ears, flipped_edges=edits.planar_flips,
+        info=dict(input_vertices=n_input, inserted_vertices=inserted + edge_splits + edits.ears,
+                  split_ears=edits.ears, edge_splits=edge_splits,
+                  flipped_edges=edits.planar_flips,
                   sliver_flips=edits.sliver_flips,
                   knots_retriangulated=edits.knots, normals_set_back=reverted,
                   flat_facets=last["facets"], last_resort_normals=last["estimated"],
@@ -401,6 +417,53 @@ def _planar_regions(st: _State):
     """Planar regions of the current build (:mod:`.planar`)."""
     return find_regions(st.V, st.faces, st.cn, st.face_edges, st.forward, st.edges, st.ef,
                         st.crease, st.cubics)
+
+
+EDGE_SPLIT_ROUNDS = 2  # rounds of inserting vertices on edges LN elements cannot use
+
+
+def _edge_split_rounds(best: _Round, repair: bool, report) -> _Round:
+    """Insert a vertex on the smooth edges whose LN cubic is unusable (it runs backwards,
+    or Lemma 5 has no solution) next to fallback elements (issue 15, item 4): the new
+    vertex lies on the edge's current curve with its normal there (:mod:`.bisect`), the
+    input vertices and normals are kept, and the two halves get LN cubics of their own.
+    Edges whose new vertex ends at a folded element are left unsplit and the round built
+    again; a round is kept only if it makes more of the area exact without any fold."""
+    for _ in range(EDGE_SPLIT_ROUNDS):
+        st, out = best.st, best.out
+        fallback_el = out.status == FALLBACK
+        inner = (st.ef >= 0).all(axis=1)
+        cand = ~st.ln_usable & ~st.crease & inner
+        cand[inner] &= fallback_el[st.ef[inner]].any(axis=1)
+        chosen, used = [], np.zeros(len(st.faces), dtype=bool)
+        for e in np.nonzero(cand)[0]:  # one split edge per face and round
+            if not used[st.ef[e]].any():
+                used[st.ef[e]] = True
+                chosen.append(e)
+        chosen = np.array(chosen, dtype=np.int64)
+        cur = None
+        for _attempt in range(3):
+            if len(chosen) == 0:
+                break
+            report("inserting vertices on unusable edges", 0.85)
+            mesh, n = split_edges(best.mesh, st, chosen)
+            cur = _build_round(mesh, True, repair, report, best.inserted + n, best.reverted)
+            if cur.n_bad == 0:
+                break
+            # the new vertices (numbered after the old ones, in ``chosen`` order) at folds
+            at_fold = np.unique(cur.st.faces[cur.bad()].ravel()) - len(st.V)
+            chosen = np.delete(chosen, at_fold[(at_fold >= 0) & (at_fold < len(chosen))])
+        if cur is None or cur.n_bad > 0 or _exact_share(cur) <= _exact_share(best):
+            break
+        best = cur
+    return best
+
+
+def _exact_share(r: _Round) -> float:
+    """Exact part of the area of a round (LN elements and planar regions)."""
+    V3 = r.st.V[r.st.faces]
+    area = np.linalg.norm(np.cross(V3[:, 1] - V3[:, 0], V3[:, 2] - V3[:, 0]), axis=1)
+    return float(area[r.exact | (r.region >= 0)].sum() / max(area.sum(), 1e-300))
 
 
 def _last_resort(best, first, fallback: bool, repair: bool, report):

@@ -273,7 +273,7 @@ def _round(run: _Run, X, F, N):
     mesh = replace(Mesh.from_arrays(X, F, N, source=getattr(run.scan, "source", "")),
                    corner_normals=CN)
     dmesh = clean_mesh(mesh)
-    surface = interpolate(dmesh, allow_folds=True)
+    surface = interpolate(dmesh, allow_folds=True, edge_splits=False)  # (on the scan)
     run.placed[id(surface)] = _inserted_on_reference(run, surface, X)
     bad = np.flatnonzero(np.isin(surface.status, BAD_STATUS))
     if len(bad):  # the folded elements and their neighbours
