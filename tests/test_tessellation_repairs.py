@@ -206,7 +206,7 @@ def test_exact_normals_next_to_caps_of_a_cad_tessellation_are_kept():
 def test_vertices_inserted_on_unusable_edges_raise_the_exact_share(monkeypatch):
     """bug28366_fuselage.stp (samples/real) as OCCT tessellates it: smooth edges whose LN
     cubic runs backwards next to fallback elements get a vertex on their curve; the
-    exact share rises (measured 25.2 → 33.6 %) with no fold, every input vertex and
+    exact share rises (measured 25.2 → 33.6 %, 36 vertices) with no fold, every input vertex and
     normal is kept, and the surface stays G¹."""
     pytest.importorskip("OCP")
     import lnsurf_cad.ln.build as build

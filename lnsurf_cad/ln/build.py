@@ -420,6 +420,7 @@ def _planar_regions(st: _State):
 
 
 EDGE_SPLIT_ROUNDS = 2  # rounds of inserting vertices on edges LN elements cannot use
+EDGE_SPLIT_GAIN = 0.01  # a round must make at least this much more of the area exact
 
 
 def _edge_split_rounds(best: _Round, repair: bool, report) -> _Round:
@@ -428,7 +429,8 @@ def _edge_split_rounds(best: _Round, repair: bool, report) -> _Round:
     vertex lies on the edge's current curve with its normal there (:mod:`.bisect`), the
     input vertices and normals are kept, and the two halves get LN cubics of their own.
     Edges whose new vertex ends at a folded element are left unsplit and the round built
-    again; a round is kept only if it makes more of the area exact without any fold."""
+    again; a round is kept only if it has no fold and makes more of the area exact by
+    EDGE_SPLIT_GAIN and by half the relative growth of the element count."""
     for _ in range(EDGE_SPLIT_ROUNDS):
         st, out = best.st, best.out
         fallback_el = out.status == FALLBACK
@@ -453,7 +455,14 @@ def _edge_split_rounds(best: _Round, repair: bool, report) -> _Round:
             # the new vertices (numbered after the old ones, in ``chosen`` order) at folds
             at_fold = np.unique(cur.st.faces[cur.bad()].ravel()) - len(st.V)
             chosen = np.delete(chosen, at_fold[(at_fold >= 0) & (at_fold < len(chosen))])
-        if cur is None or cur.n_bad > 0 or _exact_share(cur) <= _exact_share(best):
+        if cur is None or cur.n_bad > 0:
+            break
+        # worth its vertices: the exact area grows by at least half the relative growth
+        # of the element count (measured: 36 vertices gave the 438-triangle fuselage
+        # +8.4 points; 822 gave featuretype.ply +0.01 and 253 fuze.obj +2.3 with a
+        # worse approximation of the rest: not kept)
+        grown = (len(cur.st.faces) - len(st.faces)) / len(st.faces)
+        if _exact_share(cur) - _exact_share(best) < max(EDGE_SPLIT_GAIN, 0.5 * grown):
             break
         best = cur
     return best
