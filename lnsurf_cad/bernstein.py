@@ -195,6 +195,14 @@ def elevate_curve(poles: np.ndarray) -> np.ndarray:
     return out
 
 
+def elevate_to(poles: np.ndarray, degree: int) -> np.ndarray:
+    """Degree-elevate Bézier curves (..., n+1, D) to ``degree`` (unchanged if n >= it);
+    homogeneous rows (w·P, w) elevate rational curves exactly."""
+    while poles.shape[-2] - 1 < degree:
+        poles = elevate_curve(poles)
+    return poles
+
+
 @cache
 def tri_to_tensor_matrix(n: int) -> np.ndarray:
     """T (n+1, n+1, N): tensor-product Bézier poles of bidegree (n, n) over [0,1]^2.

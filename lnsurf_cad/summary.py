@@ -91,10 +91,7 @@ def offset_figures(surface, item, offset_tol: float, creases=None) -> dict:
     d, off, desc, err, si, *back = item
     fam = off.family
     areas = surface.element_areas()
-    exact = np.zeros(surface.n_elements, dtype=bool)
-    exact[fam.rational] = True
-    exact[fam.ruled_elements] = True  # cylinder elements (.ln.offset_ruled)
-    exact |= fam.planar
+    exact = ~fam.approximate  # rational, cylinder (.ln.offset_ruled) and planar elements
     part = approximate_part(off)
     size = max(surface.bbox_diagonal(), 1e-300)
     approx_err = 0.0 if part is None else float(part.max_error) / size

@@ -49,7 +49,7 @@ from .fans import end_directions, fix_fans
 from .normal_edits import face_estimates, flat_facets, normals_back
 from .planar import find_regions
 from .repair import MAX_LENGTH_REPAIRS, repair_lengths, solve_with_centre
-from .ruled import lifted_ln_cubics, ruled_apex, ruled_patches
+from .ruled import lifted_ln_cubics, ruled_apex, ruled_patches, with_equal_lengths
 from .surface import (
     BAD_STATUS,
     FAILED,
@@ -112,9 +112,10 @@ class _State:
                     self.faces[t] == self.edges[:, end, None], axis=1)
         self.kind = np.where(self.crease, ek.CREASE, ek.LN)
         self.pinned = np.zeros(n_w, dtype=bool)  # wedges whose length the search keeps
-        self.crease_ratio = self._crease_lengths()
+        ruling_apex = ruled_apex(self.V[self.faces], self.cn)  # (by directions)
+        self.crease_ratio = self._crease_lengths(ruling_apex)
         self.linear_crease = np.zeros(E, dtype=bool)  # crease edges with LN crease curves
-        self.apex = ruled_apex(self.V[self.faces], self.cn, self.scale[self.wedge])
+        self.apex = with_equal_lengths(ruling_apex, self.scale[self.wedge])
         self.lifted = self._lifted_edges()
         self.ln_cubics, self.ln_usable, self.parallel = self.ln_edge_curves()
         self.cubics = self.ln_cubics.copy()
@@ -131,9 +132,10 @@ class _State:
         r = np.arange(len(edge_ids))
         return m[r, k[:, 0]], m[r, k[:, 1]]
 
-    def _crease_lengths(self) -> np.ndarray:
-        """Wedge lengths for the LN crease curves (:mod:`.crease_curves`); returns the
-        per-side ratios (E, 2) that parallel sides use."""
+    def _crease_lengths(self, ruling_apex: np.ndarray) -> np.ndarray:
+        """Wedge lengths for the LN crease curves (:mod:`.crease_curves`), the two ruling
+        corners of every cylinder candidate (``ruling_apex``, :mod:`.ruled`) linked to
+        equal lengths; returns the per-side ratios (E, 2) that parallel sides use."""
         E = len(self.edges)
         ce = np.nonzero(self.crease)[0]
         self.crease_parallel = np.zeros((E, 2), dtype=bool)
@@ -149,11 +151,9 @@ class _State:
                 normals[ce, side, end] = self.cn[t, k]
         par = ek.parallel_normals(normals[..., 0, :].reshape(-1, 3),
                                   normals[..., 1, :].reshape(-1, 3)).reshape(E, 2)
-        # the ruling corners of cylinder candidates (:mod:`.ruled`) want equal lengths
-        apex = ruled_apex(self.V[self.faces], self.cn, np.ones(self.cn.shape[:2]))
-        t = np.nonzero(apex >= 0)[0]
-        links = np.stack([self.wedge[t, (apex[t] + 1) % 3], self.wedge[t, (apex[t] + 2) % 3]],
-                         axis=1)
+        t = np.nonzero(ruling_apex >= 0)[0]
+        a = ruling_apex[t]
+        links = np.stack([self.wedge[t, (a + 1) % 3], self.wedge[t, (a + 2) % 3]], axis=1)
         scale_of, ratio = crease_scales(self.V, self.edges, self.crease, wedge_ends, normals,
                                         par, links)
         for w, s in scale_of.items():
@@ -276,15 +276,14 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
             break
         inserted += n
     # the round with the fewest folds (inserting vertices can make it worse)
-    split_on_edges = edge_splits
-    edge_splits = 0
-    if fallback and split_on_edges and best.n_bad == 0:
+    n_edge_splits = 0
+    if fallback and edge_splits and best.n_bad == 0:
         before = best.inserted
         best = _edge_split_rounds(best, repair, report)
-        edge_splits = best.inserted - before
+        n_edge_splits = best.inserted - before
     best, last = _last_resort(best, first, fallback, repair, report)
     _, mesh, st, out, exact, counts, fb, region, regions, rejected, inserted, reverted = best
-    inserted -= edge_splits
+    inserted -= n_edge_splits
     in_region = region >= 0
     out.status[in_region] = PLANAR_REGION
     exact = exact | in_region
@@ -306,8 +305,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
     if reverted:
         notes.insert(0, f"{reverted} normals set back to their estimate at the vertices of "
                         "elements that folded with the normals chosen for the edge curves")
-    if edge_splits:
-        notes.insert(0, f"{edge_splits} vertices inserted on smooth edges whose LN cubic LN "
+    if n_edge_splits:
+        notes.insert(0, f"{n_edge_splits} vertices inserted on smooth edges whose LN cubic LN "
                         "elements cannot use (it runs backwards, or Lemma 5 has no solution), "
                         "on the edge curve with its normal there; the input vertices and "
                         "normals are kept")
@@ -324,8 +323,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
         jacobian_min=out.jmin, notes=tuple(notes), corner_normals=st.cn, exact=exact,
         edge_kind=st.kind.copy(),
         region=region, regions=tuple(regions),
-        info=dict(input_vertices=n_input, inserted_vertices=inserted + edge_splits + edits.ears,
-                  split_ears=edits.ears, edge_splits=edge_splits,
+        info=dict(input_vertices=n_input, inserted_vertices=inserted + n_edge_splits + edits.ears,
+                  split_ears=edits.ears, edge_splits=n_edge_splits,
                   flipped_edges=edits.planar_flips,
                   sliver_flips=edits.sliver_flips,
                   knots_retriangulated=edits.knots, normals_set_back=reverted,

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bernstein import bernstein_1d, elevate_curve
+from ..bernstein import bernstein_1d, elevate_to
 from ..faces import BSplineLayout, FaceBlock, ShellDescription
 from .crease_offsets import crease_offset_gaps, crease_sides, side_normals
 
@@ -215,13 +215,6 @@ def crease_blends(surface, distance: float, tol: float, name: str = "") -> Creas
                         corners.filled, corners.open, gaps)
 
 
-def _elevate_h(H, degree):
-    """Homogeneous Bézier rows (k+1, 4) elevated to ``degree``."""
-    while len(H) - 1 < degree:
-        H = elevate_curve(H)
-    return H
-
-
 def _description(surface, rows, pieces, name, tol):
     """The blends as one shell description: per piece a rational (DEGREE, 2) face with
     its two long boundaries (the fitted offset curves) and two arcs; the arcs at the
@@ -242,7 +235,7 @@ def _description(surface, rows, pieces, name, tol):
 
     def add_edge(a, b, H):
         edges_v.append((a, b))
-        edges_h.append(_elevate_h(H, n))
+        edges_h.append(elevate_to(H, n))
         return len(edges_v) - 1
 
     polesF, weightsF, loops, fwd, element = [], [], [], [], []
@@ -388,7 +381,7 @@ class _Corners:
     def _triangle(self, v, a, b, c):
         """Homogeneous rows (DEGREE+1, 3, 4) of the corner triangle and its error."""
         na, nb, nc = (self.wedge_normal[(v, w)] for w in (a, b, c))
-        arc = _elevate_h(_arc_rows(np.zeros(3), na, nb, 1.0), DEGREE)  # sphere (X, W)
+        arc = elevate_to(_arc_rows(np.zeros(3), na, nb, 1.0), DEGREE)  # sphere (X, W)
 
         def middle(u):
             h = np.einsum("si,ik->sk", bernstein_1d(DEGREE, tuple(u)), arc)

@@ -34,7 +34,7 @@ from math import comb
 
 import numpy as np
 
-from ..bernstein import bernstein_1d, tri_basis
+from ..bernstein import bernstein_1d, elevate_to, tri_basis
 from .offset import PARABOLIC_DET, planar_elements, sub_patch_normal_dets
 from .offset_chart import standard_arc
 
@@ -89,6 +89,17 @@ class RuledOffsets:
     Bd: np.ndarray
     D: np.ndarray
     phi: np.ndarray
+
+    def take(self, keep: np.ndarray) -> RuledOffsets:
+        """The offsets of the elements ``keep`` (a mask or indices) only."""
+        return RuledOffsets(*(a[keep] for a in (self.elements, self.apex, self.A, self.Bd,
+                                                  self.D, self.phi)))
+
+    def positions(self, n_elements: int) -> np.ndarray:
+        """(T,) the position of every element among these, −1 for the others."""
+        out = np.full(n_elements, -1)
+        out[self.elements] = np.arange(len(self.elements))
+        return out
 
     def homogeneous(self, distance: float) -> tuple[np.ndarray, np.ndarray]:
         """Numerator (K, 2, 9, 3) and denominator (K, 2, 9) of the faces at ``distance``."""
@@ -177,11 +188,12 @@ def cylinder_elements(surface, rational: np.ndarray):
     neighbours: (elements, apex corners).  Their ruling edge (straight, constant normal)
     must not border a rational element, whose exact edge curve has another parameter."""
     from ..mesh import edge_face_table
-    from .ruled import ruled_apex
+    from .ruled import ruled_apex, with_equal_lengths
 
     s = surface
     T = s.n_elements
-    apex = ruled_apex(s.vertices[s.faces], s.corner_normals, s.normal_scale)
+    apex = with_equal_lengths(ruled_apex(s.vertices[s.faces], s.corner_normals),
+                              s.normal_scale)
     det = sub_patch_normal_dets(s).reshape(-1, 3).min(axis=1)
     cand = (apex >= 0) & np.asarray(s.exact, bool) & (det < PARABOLIC_DET)
     cand &= ~planar_elements(s)
@@ -208,11 +220,7 @@ def cylinder_offsets(surface, rational) -> RuledOffsets | None:
     ro = ruled_offsets(surface, t, apex)
     size = max(surface.bbox_diagonal(), 1e-300)
     good = ruled_self_check(surface, ro, size) <= RULED_CHECK * size
-    if not good.all():
-        if not good.any():
-            return None
-        ro = ruled_offsets(surface, t[good], apex[good])
-    return ro
+    return ro.take(good) if good.any() else None
 
 
 def ruled_self_check(surface, ro, size: float, samples: int = 6, seed: int = 2,
@@ -271,27 +279,32 @@ def outer_curves(ro: RuledOffsets, distance: float, pos: np.ndarray, l: np.ndarr
     return poles, weights
 
 
-def neighbour_phi(ro: RuledOffsets, pos: np.ndarray, l: np.ndarray) -> np.ndarray:
-    """(n, 3, 2) outer-edge maps φ (:mod:`.offset_approx`) of the faces across the outer
-    edge of sub-patch ``l`` of cylinder elements ``pos``: the neighbour runs that edge the
-    other way, and its fraction from its r must follow the curve's parameter."""
+def edge_map(ro: RuledOffsets, pos: np.ndarray, l: np.ndarray) -> np.ndarray:
+    """(n, 3, 2) the base fraction from r along the outer edge of sub-patch ``l`` of the
+    cylinder elements ``pos``, in the parameter of :func:`outer_curves`, as quadratic
+    (ρ, σ) coefficients with fraction σ/(ρ + σ) (the outer-edge maps φ of
+    :mod:`.offset_approx`): s(y) = P/(P + Q) on the edge r1 → apex, 1 − s(1 − y) on the
+    edge apex → r0, the identity on the ruling edge."""
     from .offset_approx import IDENTITY_PHI
 
     rel = (np.asarray(l) - ro.apex[pos]) % 3
     Q, P = ro.phi[pos, :, 0], ro.phi[pos, :, 1]
     out = np.broadcast_to(IDENTITY_PHI, (len(pos), 3, 2)).copy()
-    k1 = rel == 1  # edge r1 → apex: the neighbour runs apex → r1, at y = 1 − x
-    out[k1] = np.stack([P[k1, ::-1], Q[k1, ::-1]], axis=2)
-    k2 = rel == 2  # edge apex → r0: the neighbour runs r0 → apex, at y = x
-    out[k2] = np.stack([Q[k2], P[k2]], axis=2)
+    k1, k2 = rel == 1, rel == 2
+    out[k1] = np.stack([Q[k1], P[k1]], axis=2)
+    out[k2] = np.stack([P[k2, ::-1], Q[k2, ::-1]], axis=2)
     return out
+
+
+def neighbour_phi(ro: RuledOffsets, pos: np.ndarray, l: np.ndarray) -> np.ndarray:
+    """(n, 3, 2) outer-edge maps φ (:mod:`.offset_approx`) of the faces across the outer
+    edge of sub-patch ``l`` of cylinder elements ``pos``: the neighbour runs that edge the
+    other way, so its fraction at x is 1 − ours at 1 − x: (ρ, σ) swapped and reversed."""
+    return edge_map(ro, pos, l)[:, ::-1, ::-1]
 
 
 def elevate_rational(poles: np.ndarray, weights: np.ndarray, degree: int):
     """Degree-elevate rational Bézier curves (n, m+1, 3), (n, m+1) to ``degree``."""
-    from ..bernstein import elevate_curve
-
-    hom = np.concatenate([poles * weights[..., None], weights[..., None]], axis=-1)
-    while hom.shape[-2] - 1 < degree:
-        hom = elevate_curve(hom)
+    hom = elevate_to(np.concatenate([poles * weights[..., None], weights[..., None]],
+                                    axis=-1), degree)
     return hom[..., :3] / hom[..., 3:], hom[..., 3]

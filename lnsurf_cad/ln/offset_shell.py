@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bernstein import elevate_curve, idx, tri_to_tensor_matrix
+from ..bernstein import elevate_to, idx, tri_to_tensor_matrix
 from ..faces import BSplineLayout, FaceBlock, ShellDescription, compact
 from . import offset_approx as oa
 from . import offset_ruled as ofr
@@ -65,12 +65,6 @@ def _edge_coeff_index(side: str) -> np.ndarray:
     if side == "uw":  # v = 0, from u to w
         return np.array([idx(n, n - k, 0, k) for k in range(n + 1)])
     raise ValueError(side)
-
-
-def _elevate_to(poles: np.ndarray, degree: int) -> np.ndarray:
-    while poles.shape[-2] - 1 < degree:
-        poles = elevate_curve(poles)
-    return poles
 
 
 @dataclass(frozen=True)
@@ -101,10 +95,8 @@ def _topology(off) -> _Topology:
     rational = np.zeros(T, dtype=bool)
     rational[fam.rational] = True
     planar = fam.planar & ~rational
-    ruled = np.zeros(T, dtype=bool)
-    ruled[fam.ruled_elements] = True
-    upos = np.full(T, -1)
-    upos[fam.ruled_elements] = np.arange(len(fam.ruled_elements))
+    upos = fam.ruled.positions(T) if fam.ruled is not None else np.full(T, -1)
+    ruled = upos >= 0
     approx = ~rational & ~planar & ~ruled
     rpos = np.full(T, -1)
     rpos[fam.rational] = np.arange(len(fam.rational))
@@ -179,7 +171,7 @@ def _fit_approximate(off, top: _Topology) -> ApproximatePart:
             cub = s.edge_cubics[e[pla]]
             cub = np.where(fwd[pla, None, None], cub, cub[:, ::-1])
             n = _unit_rows(s.corner_normals[other[pla], 0])
-            outer[pla, l] = _elevate_to(cub, DEG) + d * n[:, None, :]
+            outer[pla, l] = elevate_to(cub, DEG) + d * n[:, None, :]
             fixed_row[pla, l] = True
     # outer rows fitted: shared between two approximate faces on one smooth edge
     for l in range(3):
@@ -353,7 +345,7 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
             if cls is top.rational:
                 p, w = curve(t, k, 0, "uv")
             elif cls is top.planar:
-                p = _elevate_to(s.edge_cubics[e], DEG) + d * cn[t, 0][:, None, :]
+                p = elevate_to(s.edge_cubics[e], DEG) + d * cn[t, 0][:, None, :]
                 w = np.ones((len(e), DEG + 1))
                 fwd = np.ones(len(e), dtype=bool)  # edge_cubics run along the edge already
             elif cls is top.ruled:
@@ -384,7 +376,7 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
             p, w = curve(t, l, 0, "vw")
         elif cls is top.planar:
             inner_idx = np.array([idx(4, 0, 4 - j, j) for j in range(5)])
-            p = _elevate_to(s.patches[t, l][:, inner_idx], DEG) + d * cn[t, 0][:, None, :]
+            p = elevate_to(s.patches[t, l][:, inner_idx], DEG) + d * cn[t, 0][:, None, :]
             w = np.ones((len(t), DEG + 1))
         else:
             p = part.faces.poles[top.apos[t], l, DEG, :]  # side x = 1 of sub-patch l

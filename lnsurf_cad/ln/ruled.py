@@ -66,12 +66,13 @@ def lifted_ln_cubics(v1, v2, m1, m2) -> np.ndarray:
     return np.stack([v1, p1, p2, v2], axis=1)
 
 
-def ruled_apex(V3: np.ndarray, cn: np.ndarray, corner_scale: np.ndarray) -> np.ndarray:
-    """(T,) the apex corner of every triangle that is a ruled candidate, −1 elsewhere.
+def ruled_apex(V3: np.ndarray, cn: np.ndarray) -> np.ndarray:
+    """(T,) the apex corner of every triangle that is a ruled candidate by its directions
+    (two parallel corner normals on one ruling), −1 elsewhere; a triangle has at most one
+    such pair (two pairs would make all three normals parallel).
 
     Args:
-        V3: (T, 3, 3) corner positions; cn: (T, 3, 3) unit corner normals;
-        corner_scale: (T, 3) their lengths.
+        V3: (T, 3, 3) corner positions; cn: (T, 3, 3) unit corner normals.
     """
     T = len(V3)
     apex = np.full(T, -1)
@@ -85,12 +86,21 @@ def ruled_apex(V3: np.ndarray, cn: np.ndarray, corner_scale: np.ndarray) -> np.n
         distinct = ws > 1e-6
         chord = V3[:, r1] - V3[:, r0]
         on_ruling = (np.linalg.norm(np.cross(_unit(chord), _unit(w)), axis=1) < RULING_SIN)
-        # (lengths set along a crease line's forest are products of solved ratios: equal
-        # ones agree to ~1e-11; the field's direction then errs by as little)
-        same = np.abs(corner_scale[:, r0] - corner_scale[:, r1]) <= LENGTH_TOL * np.abs(
-            corner_scale[:, r0])
-        apex[par & distinct & on_ruling & same & (apex < 0)] = a
+        apex[par & distinct & on_ruling & (apex < 0)] = a
     return apex
+
+
+def with_equal_lengths(apex: np.ndarray, corner_scale: np.ndarray) -> np.ndarray:
+    """``apex`` where the two ruling corners' normal lengths (T, 3) are equal, −1
+    elsewhere: only then is the field a function of the apex coordinate alone (R1).
+    (Lengths set along a crease line's forest are products of solved ratios: equal ones
+    agree to ~1e-11; the field's direction then errs by as little.)"""
+    t = np.nonzero(apex >= 0)[0]
+    a = apex[t]
+    s0, s1 = corner_scale[t, (a + 1) % 3], corner_scale[t, (a + 2) % 3]
+    out = apex.copy()
+    out[t[np.abs(s0 - s1) > LENGTH_TOL * np.abs(s0)]] = -1
+    return out
 
 
 def ruled_patches(V3, m, apex, fixed):

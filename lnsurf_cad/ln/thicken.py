@@ -37,10 +37,11 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..bernstein import elevate_to
 from ..errors import ConstructionError
 from ..faces import BSplineLayout, FaceBlock, PlanarFace, ShellDescription, compact
 from .offset import DEG
-from .offset_shell import _TRI2_EDGE, _edge_coeff_index, _elevate_to, _unit_rows
+from .offset_shell import _TRI2_EDGE, _edge_coeff_index, _unit_rows
 
 
 def thick_solid_description(surface, distance: float, name: str | None = None
@@ -98,7 +99,7 @@ def thick_solid_description(surface, distance: float, name: str | None = None
 
     # --- edges of the solid -----------------------------------------------------------
     nVb, nEb = len(base.vertices), len(base.edge_vertices)
-    b_poles = _elevate_to(base.edge_poles, DEG)
+    b_poles = elevate_to(base.edge_poles, DEG)
     b_weights = np.ones(b_poles.shape[:2])
     rpos = np.full(surface.n_elements, -1)
     rpos[fam.rational] = np.arange(len(fam.rational))
@@ -120,20 +121,18 @@ def thick_solid_description(surface, distance: float, name: str | None = None
         for k, (t, l) in enumerate(zip(t_of[rational].tolist(), l_of[rational].tolist(),
                                        strict=True)):
             conic[(t, l)] = h[k]
-    upos = np.full(surface.n_elements, -1)
-    upos[fam.ruled_elements] = np.arange(len(fam.ruled_elements))
+    upos = (fam.ruled.positions(surface.n_elements) if fam.ruled is not None
+            else np.full(surface.n_elements, -1))
     ruled = upos[t_of] >= 0
     if ruled.any():  # cylinder elements: their faces' parameter y on the curved sides
-        from .offset_ruled import elevate_rational, outer_curves
+        from .offset_ruled import edge_map, elevate_rational, outer_curves
 
         u, l_ = upos[t_of[ruled]], l_of[ruled]
         P, W = elevate_rational(*outer_curves(fam.ruled, 0.0, u, l_), DEG)
-        Q, Pq = fam.ruled.phi[u, :, 0], fam.ruled.phi[u, :, 1]
         rel = (l_ - fam.ruled.apex[u]) % 3
         # fraction from the sub-patch's r along its outer edge (v = 0 on the base face)
-        frac = np.where((rel == 1)[:, None], Pq, Q[:, ::-1])
-        den = np.where((rel == 1)[:, None], Pq + Q, (Pq + Q)[:, ::-1])
-        h = np.stack([frac, np.zeros_like(frac), den], axis=-1)
+        rho = edge_map(fam.ruled, u, l_)
+        h = np.stack([rho[..., 1], np.zeros_like(rho[..., 1]), rho[..., 0] + rho[..., 1]], -1)
         fwd = surface.face_edge_forward[t_of[ruled], l_of[ruled]]
         rev = ~fwd
         P, W, h = P.copy(), W.copy(), h.copy()
@@ -154,7 +153,7 @@ def thick_solid_description(surface, distance: float, name: str | None = None
     nEo = len(offd.edge_vertices)
     o_weights = offd.edge_weights if offd.edge_weights is not None else np.ones(
         offd.edge_poles.shape[:2])
-    o_poles = _elevate_to(offd.edge_poles, DEG)
+    o_poles = elevate_to(offd.edge_poles, DEG)
     edge_poles = np.concatenate([b_poles, o_poles, r_poles])
     edge_weights = np.concatenate([b_weights, o_weights, np.ones(r_poles.shape[:2])])
     edge_vertices = np.concatenate([
@@ -228,8 +227,8 @@ def _hollow_solid(base, offd, d: float, name: str) -> ShellDescription:
         name=name, vertices=np.concatenate([base.vertices, offd.vertices]),
         edge_vertices=np.concatenate([base.edge_vertices,
                                       offd.edge_vertices + len(base.vertices)]),
-        edge_poles=np.concatenate([_elevate_to(base.edge_poles, DEG),
-                                   _elevate_to(offd.edge_poles, DEG)]),
+        edge_poles=np.concatenate([elevate_to(base.edge_poles, DEG),
+                                   elevate_to(offd.edge_poles, DEG)]),
         edge_weights=np.concatenate([np.ones((nEb, DEG + 1)), o_weights]),
         blocks=tuple(blocks), boundary_edges=np.zeros(0, np.int64),
         edge_degenerate=degenerate if degenerate.any() else None, edge_tolerance=tol,
