@@ -49,9 +49,11 @@ def surface_figures(mesh, surface, exactness=None) -> dict:
         "normals_changed": _normal_changes(mesh, info),
         "inserted_vertices": int(info.get("inserted_vertices", 0)),
         "flipped_edges": int(info.get("flipped_edges", 0)),
-        # elements that folded after every repair (ln.build._last_resort): normals
-        # replaced by estimates from the faces (given ones too), flat facets (C0, exact)
-        "last_resort": {"normals_from_faces": int(info.get("last_resort_normals", 0)),
+        # elements that folded after every repair (ln.build._last_resort): edges flipped
+        # (vertices and normals kept), normals replaced by estimates from the faces (given
+        # ones too), flat facets (C0, exact)
+        "last_resort": {"edge_flips": int(info.get("fold_flips", 0)),
+                        "normals_from_faces": int(info.get("last_resort_normals", 0)),
                         "flat_facets": int(info.get("flat_facets", 0)),
                         "max_change_deg": float(info.get("last_resort_angle_deg", 0.0))},
         "notes": list(surface.notes),

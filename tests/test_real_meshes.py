@@ -33,7 +33,7 @@ TESSELLATIONS = [
     ("bug28366_fuselage.stp", 0.002, 0.3, "obj"),  # folded twice before the crack fix of 2026-12-17
     ("ec_turbine-A.stp", 0.01, 0.5, "stl"),
     ("wing.brep", 0.005, 0.4, "obj"),  # ruled: strips of needles; 1 folded before 2026-12-22
-    ("shell1.brep", 0.01, 0.5, "obj"),  # collapsed corners of CAD faces
+    ("shell1.brep", 0.01, 0.5, "obj"),  # collapsed corners; a cap folded before 2026-12-22
 ]
 # the base surface only: bunny.ply's STEP with one offset is 1.1 GB and took 480 s of CI's
 # 20 minutes to write and read back; its offset faces come from the same code as those of
@@ -46,9 +46,6 @@ MIN_EXACT_SHARE = {"featuretype.STEP@0.01": 0.95, "featuretype.STEP@0.002": 0.95
 KNOWN_FOLDS = {
     "turbine_blend_crop.obj": "a degenerate CAD blend (faces of 1e-6 x the median area, given "
                               "normals 50-110° from them): one element stays folded",
-    "shell1.brep@0.01": "one element stays folded (18 before the stray normals at collapsed "
-                        "corners were joined): a near-cap (167°) 20° off the normals at its "
-                        "corners",
 }
 
 

@@ -228,3 +228,31 @@ def test_vertices_inserted_on_unusable_edges_raise_the_exact_share(monkeypatch):
     ex = measure_ln(with_splits)
     assert ex.interpolation_error <= 1e-12 and ex.normal_angle <= 1e-10
     assert ex.g1_angle <= 1e-8 and ex.position_gap <= 1e-12
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fatter_flips_remove_a_cap_and_keep_vertices_normals_and_creases(seed):
+    """The last resort's flips (``ln.build._fold_flips``): a cap of 177.7° on a gently
+    curved sheet gets the flip of its long edge, which makes the smallest angle of the
+    pair grow from 3° to 26°; vertices and the normal at every vertex are kept, and a
+    crease edge is never flipped."""
+    from lnsurf_cad.mesh.slivers import fatter_flips, smallest_angles
+
+    V = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.0, 0.02, 0.0], [1.0, -1.0, 0.0]])
+    V[:, 2] = 0.05 * (V[:, 0] ** 2 + V[:, 1] ** 2)  # a paraboloid, normals from it
+    N = np.stack([-0.1 * V[:, 0], -0.1 * V[:, 1], np.ones(4)], axis=1)
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    V, N, _ = _moved(V, N, seed)
+    F = np.array([[0, 1, 2], [0, 3, 1]])  # the cap (angle at vertex 2) and its neighbour
+    cn = N[F]
+    wedge = F.copy()  # one side per vertex: no crease
+    before = np.degrees(smallest_angles(V, F).min())
+    faces, cn2, _, n = fatter_flips(V, F, cn, wedge, targets=np.array([0]))
+    assert n == 1 and before < 3.1
+    assert sorted(map(sorted, faces.tolist())) == [[0, 2, 3], [1, 2, 3]]
+    assert np.degrees(smallest_angles(V, faces).min()) > 25.0
+    np.testing.assert_array_equal(cn2, N[faces])  # each corner keeps its vertex's normal
+    crease = wedge.copy()
+    crease[1, 0] = 4  # vertex 0 on two sides of a crease: edge (0, 1) is a crease
+    _, _, _, n = fatter_flips(V, F, cn, crease, targets=np.array([0]))
+    assert n == 0

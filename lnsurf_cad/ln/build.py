@@ -32,11 +32,13 @@ elements that are not LN stay folded or failed, as in the paper's scheme.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import ConstructionError, name_places
+from ..mesh.slivers import fatter_flips
 from . import edges as ek
 from .bisect import bisect_elements, split_edges
 from .corner_symmetry import symmetric_cubics
@@ -63,7 +65,7 @@ from .surface import (
     UNDECIDED,
     LNSurface,
 )
-from .tidy import MeshEdits, tidy_mesh
+from .tidy import MeshEdits, apply_edit, tidy_mesh
 
 PARABOLIC_DET = 1e-6  # |det(m0, m1, m2)| of unit normals below this: (nearly) parabolic
 DEMOTION_ROUNDS = 6  # rounds of turning LN neighbours of folded fallback elements
@@ -294,6 +296,10 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
                         "written as trimmed plane faces (exact)"
                         + (f"; {rejected} left as elements (their boundary crosses itself)"
                            if rejected else ""))
+    if last["flips"]:
+        notes.insert(0, f"{last['flips']} edge(s) of elements that folded after every repair "
+                        "flipped (needles and caps whose curved edges cross); the vertices "
+                        "and normals are kept")
     if last["facets"]:
         notes.insert(0, f"{last['facets']} element(s) where no G1 element was regular made "
                         "flat facets (exact planes, C0 to their neighbours): their corner "
@@ -328,7 +334,8 @@ def interpolate_ln(mesh, *, repair: bool = True, allow_folds: bool = False, prog
                   flipped_edges=edits.planar_flips,
                   sliver_flips=edits.sliver_flips,
                   knots_retriangulated=edits.knots, normals_set_back=reverted,
-                  flat_facets=last["facets"], last_resort_normals=last["estimated"],
+                  fold_flips=last["flips"], flat_facets=last["facets"],
+                  last_resort_normals=last["estimated"],
                   last_resort_angle_deg=last["angle"],
                   face_lines=mesh.face_lines,
                   ln_not_regular_by_default=counts["default_bad"],
@@ -485,14 +492,19 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
     2. What still folds becomes flat facets (:func:`.normal_edits.flat_facets`): exact
        plane elements bounded by crease curves (FACET_ROUNDS rounds).
 
+    Before both, the vertices and normals are kept and only the triangles change:
+    :func:`_fold_flips` (needles and caps whose curved edges cross).
+
     The round with the fewest folds is kept (the input's own build when none helps).
 
     Returns:
-        (the round kept, {"estimated": corners, "facets": elements, "angle": degrees}).
+        (the round kept, {"flips": edges, "estimated": corners, "facets": elements,
+        "angle": degrees}).
     """
-    done = {"estimated": 0, "facets": 0, "angle": 0.0}
+    done = {"flips": 0, "estimated": 0, "facets": 0, "angle": 0.0}
     if not fallback or best.n_bad == 0:
         return best, done
+    best, done["flips"] = _fold_flips(best, repair, report)
     kept = (best, dict(done))
     cur = best
     if first is not None:
@@ -520,6 +532,30 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
         if cur.n_bad < kept[0].n_bad:
             kept = (cur, dict(done))
     return kept
+
+
+FOLD_FLIP_ROUNDS = 3  # rounds of flipping an edge of every folded element
+
+
+def _fold_flips(best: _Round, repair: bool, report) -> tuple[_Round, int]:
+    """Flip one edge of every folded element where that makes the smallest angle of the
+    two faces grow (:func:`lnsurf_cad.mesh.slivers.fatter_flips`), rounds kept while the
+    folds become fewer; (the round kept, edges flipped).  Measured on ``shell1.brep``
+    (deflection 0.01): a cap of 167° whose edge curves cross, 2 folded elements → 1
+    (and the last flat facet → 0)."""
+    flipped = 0
+    for _ in range(FOLD_FLIP_ROUNDS):
+        if best.n_bad == 0:
+            break
+        mesh, n = apply_edit(best.mesh, partial(fatter_flips, targets=best.bad()))
+        if n == 0:
+            break
+        report("last resort: edge flips", 0.85)
+        cur = _build_round(mesh, True, repair, report, best.inserted, best.reverted)
+        if cur.n_bad >= best.n_bad:
+            break
+        best, flipped = cur, flipped + n
+    return best, flipped
 
 
 def _ln_stage(st: _State, out: _Elements, repair: bool) -> dict:

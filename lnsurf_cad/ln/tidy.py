@@ -57,9 +57,9 @@ class MeshEdits:
 
 def tidy_mesh(mesh) -> tuple[object, MeshEdits]:
     """The stages of this module on a cleaned mesh; (mesh, what was changed)."""
-    mesh, planar = _edit(mesh, _delaunay)
-    mesh, slivers = _edit(mesh, sliver_flips)
-    mesh, (knots, knot_faces) = _edit(mesh, retriangulate_knots)
+    mesh, planar = apply_edit(mesh, _delaunay)
+    mesh, slivers = apply_edit(mesh, sliver_flips)
+    mesh, (knots, knot_faces) = apply_edit(mesh, retriangulate_knots)
     ears = 0
     if not mesh.normals_estimated:  # (detected creases have no lone caps: clean_mesh)
         mesh, ears = split_ears(mesh)
@@ -73,7 +73,7 @@ def _delaunay(vertices, faces, corner_normals, wedge, carried):
     return faces, cn, None, n
 
 
-def _edit(mesh, edit):
+def apply_edit(mesh, edit):
     """Apply a triangulation edit(vertices, faces, corner normals, wedge, carried) ->
     (faces, corner normals, carried, *counts) to the mesh; (mesh, counts)."""
     from ..mesh import wedges_of

@@ -54,16 +54,67 @@ def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.nda
     Returns:
         (faces, corner normals, carried arrays, number of flips).
     """
+    lim = np.cos(np.radians(SLIVER_ANGLE))
+
+    def slivers(faces, cn):
+        fn = _face_unit_normals(vertices, faces)
+        return np.nonzero(np.einsum("kd,kcd->kc", fn, cn).max(axis=1) < lim)[0]
+
+    def facing(new, nrm, _old):
+        score = float(_worst_cos(vertices, new, nrm).min())
+        return score if score > lim else None
+
+    return flip_edges(vertices, faces, corner_normals, wedge, carried, slivers, facing)
+
+
+def smallest_angles(vertices: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(k,) smallest corner angle (radians) of each triangle (k, 3)."""
+    p = vertices[tri]
+    out = np.full(len(tri), np.pi)
+    for k in range(3):
+        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
+        out = np.minimum(out, np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1),
+                                         np.einsum("ij,ij->i", a, b)))
+    return out
+
+
+def fatter_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.ndarray,
+                 wedge: np.ndarray, carried: tuple = (), targets: np.ndarray | None = None):
+    """One flip per face of ``targets``: the edge whose flip makes the smallest angle of
+    the two faces grow most, where both new faces face their corner normals (within
+    SLIVER_ANGLE) and the edge is no crease.  Needles and caps (a corner near 0° or 180°)
+    fold every G¹ element over them when their curved edges cross; the flip removes the
+    shape, not the data (vertices and normals kept).  Same arguments and result as
+    :func:`sliver_flips`; one round."""
+    lim = np.cos(np.radians(SLIVER_ANGLE))
+    todo = [np.asarray(targets, np.int64)]
+
+    def once(_faces, _cn):
+        return todo.pop() if todo else np.zeros(0, np.int64)
+
+    def fatter(new, nrm, old):
+        if _worst_cos(vertices, new, nrm).min() < lim:
+            return None
+        grown = float(smallest_angles(vertices, new).min())
+        return grown if grown > smallest_angles(vertices, old).min() else None
+
+    return flip_edges(vertices, faces, corner_normals, wedge, carried, once, fatter)
+
+
+def flip_edges(vertices, faces, corner_normals, wedge, carried, targets_of, score_of,
+               rounds: int = 10):
+    """Rounds of edge flips: ``targets_of(faces, corner normals)`` names the faces to
+    mend, ``score_of(new faces (2, 3), their corner normals (2, 3, 3), old faces (2, 3))``
+    rates a flip (None: not allowed); per face the best-rated flip of an edge shared with
+    one neighbour, not a crease, whose new edge does not exist yet, is made (each face
+    flipped once per round).  Returns (faces, corner normals, carried, flips)."""
     from .topology import mesh_edges
 
     faces, cn, wedge = faces.copy(), corner_normals.copy(), wedge.copy()
     carried = [np.array(c) for c in carried]
-    lim = np.cos(np.radians(SLIVER_ANGLE))
     total = 0
-    for _ in range(10):
-        bad = np.nonzero(_worst_cos(vertices, faces, cn) < lim)[0]
-        bad = bad[np.einsum("kd,kcd->kc", _face_unit_normals(vertices, faces[bad]),
-                            cn[bad]).max(axis=1) < lim]  # all three corners edge-on
+    for _ in range(rounds):
+        bad = targets_of(faces, cn)
         if len(bad) == 0:
             break
         edges, face_edges, _fw, _c = mesh_edges(faces)
@@ -95,8 +146,8 @@ def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.nda
                 new = np.array([[p, a, q], [q, b, p]])
                 nrm = np.stack([np.stack([cn[g1, k1], cn[g1, a1], cn[g2, k2]]),
                                 np.stack([cn[g2, k2], cn[g1, b1], cn[g1, k1]])])
-                score = float(_worst_cos(vertices, new, nrm).min())
-                if score > lim and (best is None or score > best[0]):
+                score = score_of(new, nrm, faces[[g1, g2]])
+                if score is not None and (best is None or score > best[0]):
                     best = (score, g1, g2, k1, a1, b1, k2, new)
             if best is None:
                 continue
