@@ -36,6 +36,8 @@ PARTS = [("ec_turbine-A.stp", 0.01, 0.5), ("bug28366_fuselage.stp", 0.01, 0.5),
          # CAD shapes of samples/occ; STL: no normals (estimated), as from a slicer
          ("Ball.brep", 0.01, 0.5), ("wing.brep", 0.005, 0.4), ("shell1.brep", 0.01, 0.5),
          ("ec_turbine-A.stp", 0.01, 0.5, "stl"), ("wing.brep", 0.01, 0.5, "stl"),
+         ("featuretype.STEP", 0.01, 0.5, "stl"), ("ec_soapbox-A.stp", 0.01, 0.5, "stl"),
+         ("shell1.brep", 0.01, 0.5, "stl"), ("made:holed_block", 0.01, 0.5, "stl"),
          # small machined parts built with OCCT (lnsurf_cad.occ.sample_parts)
          ("made:holed_block", 0.01, 0.5), ("made:filleted_box", 0.01, 0.5),
          ("made:filleted_boss", 0.01, 0.5), ("made:cone_on_block", 0.01, 0.5),

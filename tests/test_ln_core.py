@@ -59,6 +59,39 @@ def test_edge_cubics_satisfy_ln_conditions_and_are_symmetric():
             assert F(Q)[0] >= F(P[e : e + 1])[0] - 1e-15
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_edge_cubics_stay_exact_for_nearly_parallel_normals_far_from_the_origin(seed):
+    """Estimated normals of an STL cylinder are parallel along a ruling to ~1e-7 and the
+    chord is perpendicular to them only as well (float32 positions).  The LN cubic there
+    bends strongly, and the KKT solve of (26)-(27) left y'·m residuals of 1e-10 at
+    sin = 1.7e-7, which a thin corner (0.02°) of ``samples/occ``-style holed-block STL
+    turned into a vertex normal 7e-7 rad off and a G¹ angle of 7e-7 rad.  The null-space
+    solve keeps (26) at rounding level, here with coordinates 1e3 × the chord and under a
+    random similarity."""
+    from shapes import random_similarity
+
+    rng = np.random.default_rng(seed)
+    n = 200
+    m = _unit(rng.normal(size=(n, 3)))
+    c = _unit(np.cross(m, rng.normal(size=(n, 3))))  # chords perpendicular to m ...
+    tilt = rng.uniform(-1e-7, 1e-7, (n, 1))
+    c = _unit(c + tilt * m)  # ... to ~1e-7
+    axis = _unit(np.cross(m, c))
+    sin = rng.uniform(1e-8, 1e-6, (n, 1))
+    m2 = _unit(m + sin * axis)  # normals turning by ~1e-7 about the chord's normal
+    Rm, t, scale = random_similarity(seed)
+    v1 = (1e3 + rng.normal(size=(n, 3))) @ Rm.T * scale + t
+    v2 = v1 + scale * c @ Rm.T
+    m1, m2 = m @ Rm.T, m2 @ Rm.T
+    P, par = edge_cubics(v1, v2, m1, m2)
+    ok = ~par & np.isfinite(P).all(axis=(1, 2))
+    assert ok.sum() > 150
+    assert ln_residual(P[ok], m1[ok], m2[ok]).max() < 1e-12
+    for end, mm in ((P[ok, 1] - P[ok, 0], m1[ok]), (P[ok, 3] - P[ok, 2], m2[ok])):
+        cos = np.abs(np.einsum("ed,ed->e", _unit(end), mm))
+        assert cos.max() < 1e-12  # the end tangents lie in the tangent planes
+
+
 def test_parallel_normals_give_straight_edge():
     v1, v2 = np.array([[0.0, 0, 0]]), np.array([[1.0, 2, 0]])
     m = np.array([[0.0, 0, 1]])

@@ -256,3 +256,38 @@ def test_fatter_flips_remove_a_cap_and_keep_vertices_normals_and_creases(seed):
     crease[1, 0] = 4  # vertex 0 on two sides of a crease: edge (0, 1) is a crease
     _, _, _, n = fatter_flips(V, F, cn, crease, targets=np.array([0]))
     assert n == 0
+
+
+def test_flat_sides_of_an_stl_part_keep_their_plane_normal(tmp_path):
+    """STL of a CAD part (no normals): the fit of the estimated normals for the edge curves
+    (``mesh/normal_fit.py``) moved the normals of sides whose faces all lie in one plane,
+    by up to 4.8° on ``featuretype.STEP`` written as STL; the planes became curved needles
+    and caps, and 9 elements folded.  Flat sides now keep their estimate, exactly the
+    plane's normal, while the curved sides are still fitted."""
+    pytest.importorskip("OCP")
+    import trimesh
+
+    from lnsurf_cad.mesh import read_mesh
+    from lnsurf_cad.mesh.normals import face_unit_normals
+    from lnsurf_cad.occ import tessellate
+    from lnsurf_cad.occ.sampling import read_shape
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    part = os.path.join(os.path.dirname(here), "samples", "real", "featuretype.STEP")
+    mesh = tessellate(read_shape(part), 0.01, 0.5)
+    path = tmp_path / "featuretype.stl"
+    trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
+    m = clean_mesh(read_mesh(str(path)))
+    assert m.normals_estimated and any("chosen for the edge curves" in n for n in m.notes)
+    wedge, n_w = wedges_of(m)
+    fn = face_unit_normals(np.asarray(m.vertices, float), m.faces)
+    cn = m.face_corner_normals()
+    flat_sides = moved_curved = 0
+    for w in range(n_w):
+        f, k = np.nonzero(wedge == w)
+        if np.linalg.norm(fn[f] - fn[f[0]], axis=1).max() < 1e-9:  # faces in one plane
+            flat_sides += 1
+            assert np.linalg.norm(cn[f, k] - fn[f[0]], axis=1).max() < 1e-9  # (radians)
+        elif (np.abs(cn[f, k] - m.normal_estimate[f, k]) > 1e-9).any():
+            moved_curved += 1
+    assert flat_sides > 50 and moved_curved > 0

@@ -10,13 +10,36 @@ from __future__ import annotations
 
 import numpy as np
 
-from .macro import _solve_or_nan
-
 PARALLEL_SIN = 1e-9  # |m1 × m2| / (|m1||m2|) below this: parallel normals (Lemma 5)
 
-# Constant KKT part of  min F(p1, p2) (27):  F = xᵀ H x - 2 gᵀ x + const,
-# x = (p1, p2) ∈ R^6, H = [[2I, -I], [-I, 2I]].
+# min F(p1, p2) (27):  F = xᵀ H x - 2 gᵀ x + const, x = (p1, p2) ∈ R^6,
+# H = [[2I, -I], [-I, 2I]], g = (v1, v2) (= (0, c) with v1 at the origin).
 _H = np.kron(np.array([[2.0, -1.0], [-1.0, 2.0]]), np.eye(3))
+
+
+def _min_length_solution(A: np.ndarray, rhs: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """x (E, 6) minimising (27) subject to A x = rhs (26), by the null-space method.
+
+    x = x₀ + N z with x₀ = A⁺ rhs (the SVD of A) and N an orthonormal basis of its null
+    space; z solves the 2 × 2 system NᵀHN z = Nᵀ(g − H x₀).  The same solution as the
+    KKT system [2H Aᵀ; A 0], but that system's multipliers grow like 1/sin² of the angle
+    between the normals, and its solve left y'·m residuals of 1e-10 at sin ≈ 2e-7
+    (estimated normals of an STL cylinder), which a thin corner (0.02°) turned into a
+    vertex normal 7e-7 rad off; here the residual stays at rounding level.
+    """
+    U, S, Vt = np.linalg.svd(A)  # U (E, 4, 4), S (E, 4), Vt (E, 6, 6)
+    full = S[:, 3] > 1e-14 * np.maximum(S[:, 0], 1e-300)
+    Sg = np.where(full[:, None], S, 1.0)
+    x0 = np.einsum("eik,ek->ei", np.transpose(Vt[:, :4], (0, 2, 1)),
+                   np.einsum("eki,ek->ei", U, rhs) / Sg)
+    N = np.transpose(Vt[:, 4:], (0, 2, 1))  # (E, 6, 2)
+    g = np.concatenate([np.zeros_like(c), c], axis=1)
+    M = np.einsum("eia,ij,ejb->eab", N, _H, N)
+    r = np.einsum("eia,ei->ea", N, g - x0 @ _H.T)
+    z = np.linalg.solve(M, r[..., None])[..., 0]
+    x = x0 + np.einsum("eia,ea->ei", N, z)
+    x[~full] = np.nan
+    return x
 
 
 def edge_cubics(v1: np.ndarray, v2: np.ndarray, m1: np.ndarray, m2: np.ndarray):
@@ -32,13 +55,15 @@ def edge_cubics(v1: np.ndarray, v2: np.ndarray, m1: np.ndarray, m2: np.ndarray):
             straight segment (valid only when the chord is perpendicular to the normals,
             which the mesh validation checks — Lemma 5).
     """
+    # Constraint rows (26) on x = (p1, p2), in coordinates with v1 at the origin
+    # (c = v2 - v1, so the data enter only through c and the normals):
+    #   m1·p1                          = 0
+    #   (m2 - 2 m1)·p1 + 2 m1·p2       = 0
+    #   -2 m2·p1 + (2 m2 - m1)·p2      = -m1·c
+    #                    m2·p2         = m2·c
     E = len(v1)
-    # Constraint rows (26) on x = (p1, p2):
-    #   m1·p1                          = m1·v1
-    #   (m2 - 2 m1)·p1 + 2 m1·p2       = m2·v1
-    #   -2 m2·p1 + (2 m2 - m1)·p2      = -m1·v2
-    #                    m2·p2         = m2·v2
     z = np.zeros_like(m1)
+    c = v2 - v1
     A = np.stack(
         [
             np.concatenate([m1, z], axis=1),
@@ -48,23 +73,8 @@ def edge_cubics(v1: np.ndarray, v2: np.ndarray, m1: np.ndarray, m2: np.ndarray):
         ],
         axis=1,
     )  # (E, 4, 6)
-    rhs_c = np.stack(
-        [
-            np.einsum("ij,ij->i", m1, v1),
-            np.einsum("ij,ij->i", m2, v1),
-            -np.einsum("ij,ij->i", m1, v2),
-            np.einsum("ij,ij->i", m2, v2),
-        ],
-        axis=1,
-    )
-    g = np.concatenate([v1, v2], axis=1)  # gradient part: F = xᵀHx - 2 gᵀx
-    # KKT: [2H Aᵀ; A 0] [x; λ] = [2g; c]   (10 × 10, det ∝ |m1 × m2|^4, Lemma 5)
-    K = np.zeros((E, 10, 10))
-    K[:, :6, :6] = 2 * _H
-    K[:, :6, 6:] = np.transpose(A, (0, 2, 1))
-    K[:, 6:, :6] = A
-    rhs = np.concatenate([2 * g, rhs_c], axis=1)
-
+    rhs_c = np.stack([0 * c[:, 0], 0 * c[:, 0], -np.einsum("ij,ij->i", m1, c),
+                      np.einsum("ij,ij->i", m2, c)], axis=1)
     n1 = np.linalg.norm(m1, axis=1)
     n2 = np.linalg.norm(m2, axis=1)
     sin = np.linalg.norm(np.cross(m1, m2), axis=1) / (n1 * n2)
@@ -75,9 +85,9 @@ def edge_cubics(v1: np.ndarray, v2: np.ndarray, m1: np.ndarray, m2: np.ndarray):
     poles[:, 3] = v2
     ok = ~parallel
     if ok.any():
-        sol = _solve_or_nan(K[ok], rhs[ok][..., None])[..., 0]
-        poles[ok, 1] = sol[:, 0:3]  # NaN where (nearly parallel normals) K is singular:
-        poles[ok, 2] = sol[:, 3:6]  # such an edge is not usable by LN elements
+        sol = _min_length_solution(A[ok], rhs_c[ok], c[ok])
+        poles[ok, 1] = v1[ok] + sol[:, 0:3]  # NaN where (nearly parallel normals) A has
+        poles[ok, 2] = v1[ok] + sol[:, 3:6]  # no full rank: not usable by LN elements
     if parallel.any():
         d = v2[parallel] - v1[parallel]
         poles[parallel, 1] = v1[parallel] + d / 3

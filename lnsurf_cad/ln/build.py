@@ -384,7 +384,24 @@ def _build_once(mesh, fallback: bool, repair: bool, report):
     exact = np.isin(out.status, LN_GOOD)
     if fallback:
         exact |= _planar_fallback(st, out)
+    else:
+        _failed_geometry(st, out)
     return st, out, exact, counts, fb
+
+
+def _failed_geometry(st: _State, out: _Elements) -> None:
+    """Without fallback elements, an element whose LN system has no solution (FAILED:
+    three parallel normals with a curved edge, Lemma 5) has no patches; it gets the
+    fallback construction's, uncertified and still FAILED, so that ``allow_folds`` can
+    write it flagged instead of failing on NaN poles."""
+    tris = np.nonzero((out.status == FAILED)
+                      & ~np.isfinite(out.patches).all(axis=(1, 2, 3)))[0]
+    if len(tris) == 0:
+        return
+    fixed = element_fixed(st.cubics, st.face_edges[tris], st.forward[tris])
+    W, _res = first_rows(fixed, _side_fields(st, tris))
+    out.patches[tris] = complete(W, fixed)
+    out.pn[tris] = reference_normals(out.patches[tris], st.cn[tris])
 
 
 class _Round(NamedTuple):
@@ -515,8 +532,8 @@ def _last_resort(best, first, fallback: bool, repair: bool, report):
         mesh, n, turned = face_estimates(mesh0, st0.V, st0.faces, st0.wedge, at)
         # (no vertices inserted in this round)
         cur = _build_round(mesh, fallback, repair, report, 0, best.reverted)
-        if cur.n_bad < best.n_bad:
-            done.update(estimated=n, angle=turned)
+        if cur.n_bad < best.n_bad:  # (on the mesh before the flips too)
+            done.update(estimated=n, angle=turned, flips=0)
             kept = (cur, dict(done))
         else:  # the facets go on from the insertions
             cur = best
@@ -866,15 +883,21 @@ def _bad_message(surface: LNSurface, bad: np.ndarray, estimated: bool = False) -
     (the file had none), since then they, not the file, are the likely cause."""
     groups = []
     status = surface.status[bad]
-    for k in np.unique(status):
+    kinds = np.unique(status)
+    kinds = kinds[np.argsort(-np.array([np.count_nonzero(status == k) for k in kinds]),
+                             kind="stable")]
+    for i, k in enumerate(kinds):
         els = bad[status == k]
+        if i:  # (the other kinds by their first places only: the line stays short)
+            groups.append(f"{len(els)} {STATUS_NAMES[int(k)]} (first: {int(els[0])})")
+            continue
         first = _where(surface, int(els[0]))
-        rest = f", {name_places(els[1:], 'element', 4)}" if len(els) > 1 else ""
+        rest = f", {name_places(els[1:], 'element', 2)}" if len(els) > 1 else ""
         groups.append(f"{len(els)} {STATUS_NAMES[int(k)]}: {first}{rest}")
     pre = "the file has no normals (estimated from the faces); " if estimated else ""
     return (f"{pre}{len(bad)} of {surface.n_elements} elements are not regular — "
             + "; ".join(groups)
-            + " — refine the mesh there, or pass --allow-folds to write them flagged")
+            + " — refine the mesh there (--allow-folds: write them flagged)")
 
 
 def _bad_details(surface: LNSurface, bad: np.ndarray) -> str:

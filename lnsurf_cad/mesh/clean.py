@@ -833,6 +833,11 @@ def _stray_given_normals(st: _Cleaning) -> bool:
     return True
 
 
+#: a side whose faces are all within this angle (degrees) of its normal is flat: the fit
+#: for the edge curves leaves its normal as it is
+FLAT_SIDE_ANGLE = 0.01
+
+
 def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
     """Wedge normals moved within ``tol`` degrees for the edge curves (:mod:`.normal_fit`)."""
     if tol <= 0:
@@ -854,13 +859,17 @@ def _fit_normals(st: _Cleaning, tol: float, estimated: bool) -> None:
     pick = pick[~side_crease[pick]]
     ew = np.stack([np.stack([va[pick], wa[pick]], axis=1),
                    np.stack([vb[pick], wb[pick]], axis=1)], axis=1)
-    n, moved = fit_normals(st.vertices, faces, st.wedge, n0, ew, tol)
-    # ... but never further from one of the wedge's faces than FACING_ANGLE where the
-    # estimate was not (a face seen edge-on from its corner's tangent plane folds)
     fn = _face_normals(st)
     worst0, worst1 = np.full(W, np.inf), np.full(W, np.inf)
     fr = np.repeat(np.arange(len(faces)), 3)
     np.minimum.at(worst0, flat_w, np.einsum("cd,cd->c", n0[flat_w], fn[fr]))
+    # a side whose faces all lie in the plane of its normal keeps it: moving it would make
+    # a plane of a CAD part curved (STL of featuretype.STEP: 1.6-4.8° off the plane at caps
+    # and needles, which folded)
+    flat = worst0 >= np.cos(np.radians(FLAT_SIDE_ANGLE))
+    n, moved = fit_normals(st.vertices, faces, st.wedge, n0, ew, tol, pinned=flat)
+    # ... but never further from one of the wedge's faces than FACING_ANGLE where the
+    # estimate was not (a face seen edge-on from its corner's tangent plane folds)
     np.minimum.at(worst1, flat_w, np.einsum("cd,cd->c", n[flat_w], fn[fr]))
     back = worst1 < np.minimum(worst0, np.cos(np.radians(FACING_ANGLE)))
     n[back], moved[back] = n0[back], 0.0

@@ -37,9 +37,11 @@ import numpy as np
 ESTIMATED_NORMAL_TOL = 20.0
 _MU = 0.1  # weight of the estimate in (N2), per wedge (an interior vertex has ~6 edges)
 _ROUNDS = 4
+_MU_PINNED = 1e8  # (a pinned wedge's estimate is held by its neighbours' equations too)
 
 
-def fit_normals(vertices, faces, wedge, wedge_normals, edge_wedges, tol_deg: float):
+def fit_normals(vertices, faces, wedge, wedge_normals, edge_wedges, tol_deg: float,
+                pinned: np.ndarray | None = None):
     """Wedge normals satisfying (N1) in the least-squares sense (N2), within tol_deg.
 
     Args:
@@ -48,6 +50,7 @@ def fit_normals(vertices, faces, wedge, wedge_normals, edge_wedges, tol_deg: flo
         wedge_normals: (W, 3) unit estimates n⁰.
         edge_wedges: (E, 2, 2) for every smooth edge: (vertex, wedge) at its two ends.
         tol_deg: largest change of a normal (degrees); 0 returns the estimate.
+        pinned: (W,) bool, wedges that keep their estimate (flat sides of a CAD part).
 
     Returns:
         (W, 3) unit normals and (W,) the angle each one moved (degrees).
@@ -72,6 +75,8 @@ def fit_normals(vertices, faces, wedge, wedge_normals, edge_wedges, tol_deg: flo
     AtA = (A.T @ A).tocsc()
     lim = np.radians(tol_deg)
     mu = np.full(W, _MU)
+    keep = np.zeros(W, bool) if pinned is None else np.asarray(pinned, bool)
+    mu[keep] = _MU_PINNED
     n = n0
     for _round in range(_ROUNDS):
         D = sp.diags(np.repeat(mu, 3))
@@ -82,6 +87,7 @@ def fit_normals(vertices, faces, wedge, wedge_normals, edge_wedges, tol_deg: flo
             break
         mu[over] *= 4.0
     n = _slerp_within(n0, n, lim)
+    n[keep] = n0[keep]
     return n, np.degrees(_angle(n, n0))
 
 

@@ -600,8 +600,14 @@ def main(R):
     shape = from_real.Shape
     pts = C.mesh_points(real)
     corners = np.array([(p.X, p.Y, p.Z) for p in shape.Vertexes])
-    # every mesh point is a vertex of the shell (distToShape on 3,000 faces is too slow)
-    gap = max(np.linalg.norm(corners - p, axis=1).min() for p in pts) / C.shape_size(shape)
+    # every mesh point is a vertex of the shell (distToShape on 3,000 faces is too slow),
+    # but for the points inside a planar region (one trimmed plane face): those few are
+    # measured on the shape
+    size = C.shape_size(shape)
+    gaps = np.array([np.linalg.norm(corners - p, axis=1).min() for p in pts]) / size
+    for i in np.nonzero(gaps > 1e-9)[0][:50]:
+        gaps[i] = shape.distToShape(Part.Vertex(*map(float, pts[i])))[0] / size
+    gap = float(gaps.max())
     info = {"valid_object": from_real.isValid(), "shape_valid": shape.isValid(),
             "faces": len(shape.Faces), "MaxG1Angle": from_real.MaxG1Angle,
             "InterpolationError": from_real.InterpolationError, "Status": from_real.Status,
