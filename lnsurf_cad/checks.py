@@ -43,7 +43,10 @@ def _points_normals(patches, rst):
     x1 = np.einsum("pmn,pnd->pmd", B3, np.einsum("ab,pbd->pad", D1, patches))
     x2 = np.einsum("pmn,pnd->pmd", B3, np.einsum("ab,pbd->pad", D2, patches))
     n = np.cross(x1, x2)
-    return x, n / np.linalg.norm(n, axis=-1, keepdims=True)
+    # a singular point gives NaN, which fails every bound it enters (the corners of a
+    # planar region's flat facets can be singular: they are masked where measured)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return x, n / np.linalg.norm(n, axis=-1, keepdims=True)
 
 
 def _angle(a, b):

@@ -34,6 +34,9 @@ TESSELLATIONS = [
     ("ec_turbine-A.stp", 0.01, 0.5, "stl"),
     ("wing.brep", 0.005, 0.4, "obj"),  # ruled: strips of needles; 1 folded before 2026-12-22
     ("shell1.brep", 0.01, 0.5, "obj"),  # collapsed corners; a cap folded before 2026-12-22
+    # a hole's cylinder as STL: estimated normals parallel along the rulings only to ~1e-7
+    # (G1 and vertex normals were 7e-7 rad off with the KKT solve of the LN cubics)
+    ("made:holed_block", 0.01, 0.5, "stl"),
 ]
 # the base surface only: bunny.ply's STEP with one offset is 1.1 GB and took 480 s of CI's
 # 20 minutes to write and read back; its offset faces come from the same code as those of
@@ -55,8 +58,15 @@ def _tessellation_file(tmp_path, part, rel, ang, fmt) -> str:
     from lnsurf_cad.occ import tessellate
     from lnsurf_cad.occ.sampling import read_shape
 
-    folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
-    mesh = tessellate(read_shape(os.path.join(folder, part)), rel, ang)
+    if part.startswith("made:"):  # a machined part built with OCCT (occ.sample_parts)
+        from lnsurf_cad.occ.sample_parts import PARTS
+
+        part = part[5:]
+        shape = PARTS[part]()
+    else:
+        folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
+        shape = read_shape(os.path.join(folder, part))
+    mesh = tessellate(shape, rel, ang)
     path = tmp_path / (os.path.splitext(part)[0] + "." + fmt)
     if fmt == "stl":
         import trimesh
