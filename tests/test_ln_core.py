@@ -100,6 +100,20 @@ def test_parallel_normals_give_straight_edge():
     assert np.allclose(P[0, 1], [1 / 3, 2 / 3, 0]) and np.allclose(P[0, 2], [2 / 3, 4 / 3, 0])
 
 
+def test_straight_ln_edge_needs_a_chord_perpendicular_to_its_normals():
+    """Between parallel normals the LN edge is the chord, exact only if the chord is
+    perpendicular to them: a tilt of 8e-10 (shell1.brep's flat patches, given normals)
+    made the flat elements 8.5e-10 rad off their normal and G¹ 8.4e-9 rad beside a thin
+    fallback element, so such an edge is no LN edge (a Hermite curve serves it)."""
+    from lnsurf_cad.ln.edges import ln_edge_cubics
+
+    v1 = np.array([[0.0, 0, 0], [0.0, 0, 0]])
+    v2 = np.array([[1.0, 2, 8e-10 * np.sqrt(5)], [1.0, 2, 1e-14]])
+    m = np.array([[0.0, 0, 1], [0.0, 0, 1]])
+    _cub, usable, parallel = ln_edge_cubics(v1, v2, m, m)
+    assert parallel.all() and usable.tolist() == [False, True]
+
+
 def test_fast_element_solve_matches_nullspace_reference():
     """The structured solve equals the textbook route: SVD null space of all LN rows,
     then the minimiser of (33) over it."""

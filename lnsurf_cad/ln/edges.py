@@ -35,6 +35,11 @@ from .boundary import PARALLEL_SIN, edge_cubics
 LN, HERMITE, CREASE = 0, 1, 2
 KIND_NAMES = {LN: "LN", HERMITE: "Hermite", CREASE: "crease"}
 FORWARD_MIN = 0.02  # y'(u)·chord / |chord|² below this somewhere: the curve doubles back
+# a straight edge between parallel normals is an LN edge only if its chord is perpendicular
+# to them within this (relative): its tangent's error, divided by the sine of a thin
+# corner, is the element's normal error there (1e-9 let shell1.brep's flat patches be
+# 8.5e-10 off their normal and G¹ reach 8.4e-9 rad beside them; 1e-12 gives 1.3e-10)
+PERPENDICULAR_TOL = 1e-12
 
 
 def _unit(x):
@@ -117,7 +122,8 @@ def ln_edge_cubics(v1, v2, m1, m2):
     cub, parallel = edge_cubics(v1, v2, m1, m2)
     c = v2 - v1
     n1 = _unit(m1)
-    perpendicular = np.abs(np.einsum("ed,ed->e", c, n1)) <= 1e-9 * np.linalg.norm(c, axis=1)
+    perpendicular = (np.abs(np.einsum("ed,ed->e", c, n1))
+                     <= PERPENDICULAR_TOL * np.linalg.norm(c, axis=1))
     usable = np.where(parallel, perpendicular, forward_margin(cub) > FORWARD_MIN)
     usable &= np.isfinite(cub).all(axis=(1, 2))
     return cub, usable, parallel
