@@ -48,27 +48,9 @@ QUICK = {"fuze.obj", "bunny_ipc.ply", "featuretype.ply", ("bug28366_fuselage.stp
 
 def tessellation(tmp: str, part: str, rel: float, ang: float, fmt: str = "obj") -> str:
     sys.path.insert(0, ROOT)
-    from lnsurf_cad.mesh import write_obj
-    from lnsurf_cad.occ import tessellate
-    from lnsurf_cad.occ.sampling import read_shape
+    from lnsurf_cad.occ.sample_parts import tessellation_file
 
-    if part.startswith("made:"):
-        from lnsurf_cad.occ.sample_parts import PARTS as MADE
-
-        part = part[5:]
-        shape = MADE[part]()
-    else:
-        folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
-        shape = read_shape(os.path.join(folder, part))
-    mesh = tessellate(shape, rel, ang)
-    path = os.path.join(tmp, f"{os.path.splitext(part)[0]}-{rel:g}.{fmt}")
-    if fmt == "stl":
-        import trimesh
-
-        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
-    else:
-        write_obj(path, mesh, keep_quads=False)
-    return path
+    return tessellation_file(part, rel, ang, fmt, tmp, (REAL, OCC))
 
 
 def run(src: str, tmp: str) -> dict:

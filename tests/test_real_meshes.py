@@ -54,27 +54,9 @@ KNOWN_FOLDS = {
 
 def _tessellation_file(tmp_path, part, rel, ang, fmt) -> str:
     pytest.importorskip("OCP")
-    from lnsurf_cad.mesh import write_obj
-    from lnsurf_cad.occ import tessellate
-    from lnsurf_cad.occ.sampling import read_shape
+    from lnsurf_cad.occ.sample_parts import tessellation_file
 
-    if part.startswith("made:"):  # a machined part built with OCCT (occ.sample_parts)
-        from lnsurf_cad.occ.sample_parts import PARTS
-
-        part = part[5:]
-        shape = PARTS[part]()
-    else:
-        folder = REAL if os.path.exists(os.path.join(REAL, part)) else OCC
-        shape = read_shape(os.path.join(folder, part))
-    mesh = tessellate(shape, rel, ang)
-    path = tmp_path / (os.path.splitext(part)[0] + "." + fmt)
-    if fmt == "stl":
-        import trimesh
-
-        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
-    else:
-        write_obj(path, mesh, keep_quads=False)  # one v/vn per face node, like an export
-    return str(path)
+    return tessellation_file(part, rel, ang, fmt, tmp_path, (REAL, OCC))
 
 
 def _cases():

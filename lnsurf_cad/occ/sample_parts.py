@@ -83,3 +83,37 @@ def sphere_with_hole() -> TopoDS_Shape:
 
 PARTS = {f.__name__: f for f in (holed_block, filleted_box, filleted_boss, cone_on_block,
                                  torus, sphere_with_hole)}
+
+
+def tessellation_file(part: str, rel: float, ang: float, fmt: str, out_dir,
+                      folders=()) -> str:
+    """Tessellate a part and write it as a CAD system's mesh export; returns the path.
+
+    Args:
+        part: ``made:NAME`` for a part of :data:`PARTS`, else a CAD file name looked up in
+            ``folders`` (the first that has it).
+        rel, ang: relative and angular deflection (:func:`lnsurf_cad.occ.tessellate`).
+        fmt: ``obj`` (one normal per face node, from its face) or ``stl`` (no normals).
+        out_dir: folder of the file ``NAME-REL.FMT``.
+    """
+    import os
+
+    from ..mesh import write_obj
+    from . import tessellate
+    from .sampling import read_shape
+
+    if part.startswith("made:"):
+        part = part[5:]
+        shape = PARTS[part]()
+    else:
+        folder = next((f for f in folders if os.path.exists(os.path.join(f, part))), "")
+        shape = read_shape(os.path.join(folder, part))
+    mesh = tessellate(shape, rel, ang)
+    path = os.path.join(str(out_dir), f"{os.path.splitext(part)[0]}-{rel:g}.{fmt}")
+    if fmt == "stl":
+        import trimesh
+
+        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
+    else:
+        write_obj(path, mesh, keep_quads=False)
+    return path
