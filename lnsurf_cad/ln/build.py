@@ -46,7 +46,14 @@ from .crease_curves import crease_ln_cubics, crease_scales
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
 from .elements import element_fixed, flat_patches, solve_and_certify
 from .elements import element_fixed as _element_fixed  # noqa: F401 - used by tests
-from .fallback import certify_fallback, complete, first_rows, reference_normals, repair_ribbons
+from .fallback import (
+    build_fallback,
+    certify_fallback,
+    complete,
+    first_rows,
+    reference_normals,
+    repair_ribbons,
+)
 from .fans import end_directions, fix_fans
 from .normal_edits import face_estimates, flat_facets, normals_back
 from .planar import find_regions
@@ -399,9 +406,8 @@ def _failed_geometry(st: _State, out: _Elements) -> None:
     if len(tris) == 0:
         return
     fixed = element_fixed(st.cubics, st.face_edges[tris], st.forward[tris])
-    W, _res = first_rows(fixed, _side_fields(st, tris))
-    out.patches[tris] = complete(W, fixed)
-    out.pn[tris] = reference_normals(out.patches[tris], st.cn[tris])
+    out.patches[tris], out.pn[tris], _res = build_fallback(fixed, _side_fields(st, tris),
+                                                           st.cn[tris])
 
 
 class _Round(NamedTuple):
