@@ -67,15 +67,17 @@ def sliver_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.nda
     return flip_edges(vertices, faces, corner_normals, wedge, carried, slivers, facing)
 
 
+def corner_angles(vertices: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(k, 3) corner angles (radians) of the triangles (k, 3), at corners 0, 1, 2."""
+    p = vertices[tri]
+    a = p[:, [1, 2, 0]] - p
+    b = p[:, [2, 0, 1]] - p
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.einsum("kcd,kcd->kc", a, b))
+
+
 def smallest_angles(vertices: np.ndarray, tri: np.ndarray) -> np.ndarray:
     """(k,) smallest corner angle (radians) of each triangle (k, 3)."""
-    p = vertices[tri]
-    out = np.full(len(tri), np.pi)
-    for k in range(3):
-        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
-        out = np.minimum(out, np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1),
-                                         np.einsum("ij,ij->i", a, b)))
-    return out
+    return corner_angles(vertices, tri).min(axis=1)
 
 
 def fatter_flips(vertices: np.ndarray, faces: np.ndarray, corner_normals: np.ndarray,
@@ -174,13 +176,7 @@ CAP_ANGLE = 170.0
 
 def cap_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) bool: faces with a corner wider than CAP_ANGLE (their normal is unreliable)."""
-    p = vertices[faces]
-    widest = np.zeros(len(faces))
-    for k in range(3):
-        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
-        ang = np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.einsum("ij,ij->i", a, b))
-        widest = np.maximum(widest, ang)
-    return widest > np.radians(CAP_ANGLE)
+    return corner_angles(vertices, faces).max(axis=1) > np.radians(CAP_ANGLE)
 
 
 def fold_over_faces(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -233,13 +229,11 @@ def normals_without(vertices: np.ndarray, faces: np.ndarray, skip: np.ndarray) -
     """(V, 3) angle-weighted vertex normals from the faces not in ``skip`` (unit; a vertex
     with only skipped faces gets theirs)."""
     fn = _face_unit_normals(vertices, faces)
-    p = vertices[faces]
+    angles = corner_angles(vertices, faces)
     acc = np.zeros((len(vertices), 3))
     acc_all = np.zeros_like(acc)
     for k in range(3):
-        a, b = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
-        ang = np.arctan2(np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b))
-        w = fn * ang[:, None]
+        w = fn * angles[:, k, None]
         np.add.at(acc, faces[~skip, k], w[~skip])
         np.add.at(acc_all, faces[:, k], w)
     n = np.where((np.linalg.norm(acc, axis=1) > 0)[:, None], acc, acc_all)
