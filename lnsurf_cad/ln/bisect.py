@@ -51,18 +51,25 @@ def bisect_elements(mesh, st, elements: np.ndarray):
     V, faces = st.V, st.faces
     L = np.linalg.norm(V[faces[:, [1, 2, 0]]] - V[faces[:, [2, 0, 1]]], axis=2)  # edge k
     longest = st.face_edges[elements, np.argmax(L[elements], axis=1)]
-    used = np.zeros(len(faces), dtype=bool)
+    chosen = one_edge_per_face(st, list(dict.fromkeys(longest.tolist())))
+    if len(chosen) == 0:
+        return mesh, 0
+    return split_edges(mesh, st, chosen)
+
+
+def one_edge_per_face(st, edges) -> np.ndarray:
+    """The edges (in the given order) kept so that no face has two of them: an edge is
+    dropped when one of its faces already has a kept one (:func:`split_edges` needs it)."""
+    used = np.zeros(len(st.faces), dtype=bool)
     chosen = []
-    for e in dict.fromkeys(longest.tolist()):  # first occurrence order
+    for e in edges:
         f = st.ef[e]
         f = f[f >= 0]
         if used[f].any():
             continue
         used[f] = True
-        chosen.append(e)
-    if not chosen:
-        return mesh, 0
-    return split_edges(mesh, st, np.array(chosen, dtype=np.int64))
+        chosen.append(int(e))
+    return np.array(chosen, dtype=np.int64)
 
 
 def _midpoints(st, split, n0, n1):

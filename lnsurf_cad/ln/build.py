@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import ConstructionError, name_places
 from ..mesh.slivers import fatter_flips
 from . import edges as ek
-from .bisect import bisect_elements, split_edges
+from .bisect import bisect_elements, one_edge_per_face, split_edges
 from .corner_symmetry import symmetric_cubics
 from .crease_curves import crease_ln_cubics, crease_scales
 from .elements import RESIDUAL_TOL as RESIDUAL_TOL  # noqa: F401 - re-exported
@@ -466,12 +466,7 @@ def _edge_split_rounds(best: _Round, repair: bool, report) -> _Round:
         inner = (st.ef >= 0).all(axis=1)
         cand = ~st.ln_usable & ~st.crease & inner
         cand[inner] &= fallback_el[st.ef[inner]].any(axis=1)
-        chosen, used = [], np.zeros(len(st.faces), dtype=bool)
-        for e in np.nonzero(cand)[0]:  # one split edge per face and round
-            if not used[st.ef[e]].any():
-                used[st.ef[e]] = True
-                chosen.append(e)
-        chosen = np.array(chosen, dtype=np.int64)
+        chosen = one_edge_per_face(st, np.nonzero(cand)[0])  # (per round)
         cur = None
         for _attempt in range(3):
             if len(chosen) == 0:
