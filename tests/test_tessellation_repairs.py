@@ -291,3 +291,43 @@ def test_flat_sides_of_an_stl_part_keep_their_plane_normal(tmp_path):
         elif (np.abs(cn[f, k] - m.normal_estimate[f, k]) > 1e-9).any():
             moved_curved += 1
     assert flat_sides > 50 and moved_curved > 0
+
+
+def test_lone_cap_on_a_real_crease_keeps_its_side(tmp_path):
+    """STL of ``ec_soapbox-A.stp``: at four vertices of a fillet's rim the plane's side is a
+    single face with a 167° corner (a cap) whose edges there are creases (111–123° to the
+    fillet's faces).  The rule for a scan's noisy caps joined the two sides, and the one
+    estimated normal was 48° from both of OCCT's normals there.  A cap whose face continues
+    flat across its opposite edge is a real side and stays one: every estimated normal is
+    now within 15° of OCCT's normal of its face at that node (measured 11.3°)."""
+    pytest.importorskip("OCP")
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from lnsurf_cad.mesh import read_mesh
+    from lnsurf_cad.occ import tessellate
+    from lnsurf_cad.occ.sampling import read_shape
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    part = os.path.join(os.path.dirname(here), "samples", "real", "ec_soapbox-A.stp")
+    occ = tessellate(read_shape(part), 0.01, 0.5)
+    path = tmp_path / "soapbox.stl"
+    trimesh.Trimesh(occ.vertices, occ.faces, process=False).export(path)
+    m = clean_mesh(read_mesh(str(path)))
+    assert m.normals_estimated
+    # OCCT's normals at each node: one per face around it (per-corner)
+    occ_cn = np.asarray(occ.face_corner_normals(), float)
+    nodes = np.asarray(occ.vertices, float)
+    size = np.linalg.norm(np.ptp(nodes, axis=0))
+    at_node = [[] for _ in range(len(nodes))]
+    for f, tri in enumerate(occ.faces):
+        for k in range(3):
+            at_node[tri[k]].append(occ_cn[f, k])
+    points = np.asarray(m.vertices, float)[m.faces].reshape(-1, 3)
+    near = cKDTree(nodes).query_ball_point(points, 1e-6 * size)  # OCCT's copies of a node
+    cn = m.face_corner_normals().reshape(-1, 3)
+    worst = 0.0
+    for c, copies in zip(cn, near):
+        cos = max(float(np.dot(c, t)) for i in copies for t in at_node[i])
+        worst = max(worst, float(np.degrees(np.arccos(min(cos, 1.0)))))
+    assert 1.0 < worst < 15.0  # (the estimates are not exact; the joined sides gave 48.6°)

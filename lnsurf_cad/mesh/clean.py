@@ -52,7 +52,7 @@ from .model import Mesh
 from .normal_fit import ESTIMATED_NORMAL_TOL, fit_normals
 from .normals import NOTE_ESTIMATED, estimate_normals
 from .tolerances import AREA_TOL, NORMAL_TOL, ZERO_NORMAL
-from .topology import _interior_pairs, _relative_orientation, mesh_edges
+from .topology import _interior_pairs, _relative_orientation, edge_face_table, mesh_edges
 from .vectors import _cross, _norm, _unit
 
 #: Vertices closer than this × the bounding-box diagonal are merged into one.
@@ -535,6 +535,7 @@ def _smooth_kinked_creases(st: _Cleaning) -> None:
         corner = np.arctan2(_norm(np.cross(a, b)), np.einsum("fkd,fkd->fk", a, b))
         lonely = (per_wedge[st.wedge] == 1) & (corner > np.radians(120.0))
         lonely &= (sides[faces] >= 2)
+        lonely &= ~_supported_caps(st, faces)
         caps = np.unique(faces[lonely])
         if len(cand) == 0 and len(caps) == 0:
             return
@@ -559,6 +560,24 @@ def _smooth_kinked_creases(st: _Cleaning) -> None:
         _, w = np.unique(st.wedge, return_inverse=True)
         st.wedge = w.reshape(-1, 3)
         st.n_wedges = int(w.max()) + 1
+
+
+#: a lone cap on a crease is kept (a real crease) when the face across its opposite edge
+#: is within this of its plane (degrees): its side continues beyond it, as on the planar
+#: side of a CAD part written as STL; a scan's noisy cap stands apart from both
+CAP_SUPPORT_ANGLE = 5.0
+
+
+def _supported_caps(st: _Cleaning, faces: np.ndarray) -> np.ndarray:
+    """(F, 3) corners whose face continues smoothly across the edge opposite them."""
+    edges, face_edges, _fw, _c = mesh_edges(faces)
+    ef = edge_face_table(face_edges, len(edges))  # (E, 2), -1 on the boundary
+    opp = ef[face_edges]  # (F, 3, 2)
+    own = np.arange(len(faces))[:, None]
+    other = np.where(opp[..., 0] == own, opp[..., 1], opp[..., 0])
+    fn = _face_normals(st)
+    cos = np.einsum("fd,fkd->fk", fn, fn[np.maximum(other, 0)])
+    return (other >= 0) & (cos >= np.cos(np.radians(CAP_SUPPORT_ANGLE)))
 
 
 def _join_close_normals(st: _Cleaning) -> None:
