@@ -327,7 +327,7 @@ def test_lone_cap_on_a_real_crease_keeps_its_side(tmp_path):
     near = cKDTree(nodes).query_ball_point(points, 1e-6 * size)  # OCCT's copies of a node
     cn = m.face_corner_normals().reshape(-1, 3)
     worst = 0.0
-    for c, copies in zip(cn, near):
+    for c, copies in zip(cn, near, strict=True):
         cos = max(float(np.dot(c, t)) for i in copies for t in at_node[i])
         worst = max(worst, float(np.degrees(np.arccos(min(cos, 1.0)))))
     assert 1.0 < worst < 15.0  # (the estimates are not exact; the joined sides gave 48.6°)
