@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BSplineSurface"]
+__all__ = ["BSplineSurface", "basis_matrix"]
 
 
 def _flat_knots(knots: np.ndarray, mults: np.ndarray) -> np.ndarray:
@@ -63,6 +63,16 @@ def _basis_d1(flat: np.ndarray, degree: int, t: np.ndarray):
                 den = flat[i + p] - flat[i]
                 dN[:, r] -= np.divide(p * Nprev[:, r], den, out=np.zeros(M), where=den != 0)
     return span, N, dN
+
+
+def basis_matrix(knots: np.ndarray, mults: np.ndarray, degree: int, t: np.ndarray) -> np.ndarray:
+    """(M, n) dense matrix of all B-spline basis functions of the knot vector at t."""
+    flat = _flat_knots(knots, mults)
+    span, N, _dN = _basis_d1(flat, degree, np.asarray(t, float))
+    out = np.zeros((len(t), len(flat) - degree - 1))
+    cols = span[:, None] - degree + np.arange(degree + 1)
+    np.put_along_axis(out, cols, N, axis=1)
+    return out
 
 
 @dataclass(frozen=True)

@@ -75,7 +75,9 @@ def _parser() -> argparse.ArgumentParser:
                     "LN element are folded instead of getting a G1 fallback element")
     ip.add_argument("--offset-tol", type=float, default=1e-6, metavar="REL",
                     help="tolerance of the approximated offset faces, relative to the model "
-                    "size (default 1e-6); faces above it are counted in the summary")
+                    "size (default 1e-6); a face above it is refined (a degree-10 B-spline "
+                    "with 2, 4 or 8 spans, the same edges); what stays above is counted in "
+                    "the summary")
     ip.add_argument("--no-crease-blends", action="store_true",
                     help="leave the offsets open along convex creases (default: a body "
                     "'offset D crease blends' of rolling-ball faces, approximated within "
@@ -235,7 +237,7 @@ def _interpolate(args) -> int:
                               linnor_split=args.linnor_split)
         times["core"] = time.perf_counter() - t
         bodies, offsets = base_and_offsets(surface, args.offset, times,
-                                           lambda: prog("offsets", 0.6))
+                                           lambda: prog("offsets", 0.6), args.offset_tol)
         blends = []
         if args.method == "ln" and args.offset and not args.no_crease_blends:
             blends = crease_blend_bodies(surface, args.offset, args.offset_tol, times)
@@ -318,17 +320,20 @@ def _interpolate(args) -> int:
     return 0
 
 
-def base_and_offsets(surface, distances, times: dict, announce=None):
+def base_and_offsets(surface, distances, times: dict, announce=None,
+                     approx_tol: float | None = None):
     """The shell descriptions of the base and of its exact offsets at ``distances``, and
-    the offsets (:func:`offset_bodies`); the offsets' time goes to ``times["offsets"]``
-    and ``announce()`` is called before them."""
+    the offsets (:func:`offset_bodies`, approximated faces within ``approx_tol`` × size,
+    None: the default of :mod:`lnsurf_cad.ln.offset`);
+    the offsets' time goes to ``times["offsets"]`` and ``announce()`` is called before
+    them."""
     bodies = [surface.to_shell_description("base")]
     offsets = []
     if distances:
         if announce is not None:
             announce()
         t = time.perf_counter()
-        offsets = offset_bodies(surface, distances)
+        offsets = offset_bodies(surface, distances, approx_tol)
         bodies += [o[2] for o in offsets]
         times["offsets"] = time.perf_counter() - t
     return bodies, offsets
@@ -346,7 +351,7 @@ def crease_blend_bodies(surface, distances, rel_tol: float, times: dict) -> list
     return out
 
 
-def offset_bodies(surface, distances) -> list[tuple]:
+def offset_bodies(surface, distances, approx_tol: float | None = None) -> list[tuple]:
     """The exact offsets at ``distances``: (d, LNOffset, shell description, forward error,
     self-intersecting elements) each, from one offset family."""
     from .ln.offset import forward_error, offset_family
@@ -354,7 +359,7 @@ def offset_bodies(surface, distances) -> list[tuple]:
     fam = offset_family(surface)
     out = []
     for d in distances:
-        off = fam.at(d)
+        off = fam.at(d) if approx_tol is None else fam.at(d, approx_tol)
         out.append((d, off, off.to_shell_description(f"offset {d:g}"), forward_error(off)[0],
                     off.self_intersections()))
     return out

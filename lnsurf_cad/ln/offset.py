@@ -30,6 +30,7 @@ from ..bernstein import tri_product as _prod
 from .sphere import spherical_triangle_patches
 
 DEG = 10
+APPROX_TOL = 1e-6  # default tolerance of approximated offset faces (× the surface's size)
 PARABOLIC_DET = 1e-9  # |det(a1, a2, a3)| of the unit vertex normals below this: no ellipsoid
 CHUNK = 1024
 
@@ -148,9 +149,10 @@ class OffsetFamily:
         """(K,) the cylinder elements with an exact offset (:mod:`.offset_ruled`)."""
         return np.zeros(0, np.int64) if self.ruled is None else self.ruled.elements
 
-    def at(self, distance: float) -> LNOffset:
-        """The offset at ``distance`` (positive along the normals)."""
-        return LNOffset(self, float(distance))
+    def at(self, distance: float, approx_tol: float = APPROX_TOL) -> LNOffset:
+        """The offset at ``distance`` (positive along the normals); ``approx_tol``: the
+        tolerance of its approximated faces, relative to the surface's size."""
+        return LNOffset(self, float(distance), float(approx_tol))
 
 
 @dataclass(frozen=True)
@@ -159,6 +161,7 @@ class LNOffset:
 
     family: OffsetFamily
     distance: float
+    approx_tol: float = APPROX_TOL  # approximated faces refined to this × size
 
     @property
     def numerator(self) -> np.ndarray:
@@ -478,6 +481,8 @@ class _SubSurface:
         return self._size
 
 
-def offset_surface(surface, distance: float) -> LNOffset:
-    """Exact offset of ``surface`` at ``distance`` (builds the family once)."""
-    return offset_family(surface).at(distance)
+def offset_surface(surface, distance: float, approx_tol: float = APPROX_TOL) -> LNOffset:
+    """Exact offset of ``surface`` at ``distance`` (builds the family once); the elements
+    without a rational offset are approximated within ``approx_tol`` × size where the
+    offset is regular (:mod:`.offset_approx`)."""
+    return offset_family(surface).at(distance, approx_tol)

@@ -23,6 +23,16 @@ Fitting (least squares, constant matrices for all faces):
 
 The error is measured against x + d·N̂ at random points of every face (the same
 parameters, so it bounds the distance between the two surfaces) and reported.
+
+**Refinement to the tolerance.**  A face whose error is above the offset tolerance
+(``--offset-tol``) becomes a degree-10 B-spline with 2, 4 or 8 uniform spans per
+direction (simple interior knots, the first count that meets it, else the best): its four
+sides are the same degree-10 Bézier curves as before, written with the interior knots
+(knot insertion is exact: the spline space holds every polynomial of degree 10), so it
+still shares its edges with its neighbours; only its interior poles are fitted again, to
+a denser sample grid.  Near a sub-patch corner where the fallback element's normal turns
+fast the single (10, 10) face was 1e-5–1e-4 × size off; the spans bring it down by
+several orders (measured in ``docs/real-meshes.md``).
 """
 
 from __future__ import annotations
@@ -33,11 +43,13 @@ from functools import cache
 import numpy as np
 
 from ..bernstein import bernstein_1d, derivative_matrices, idx, tri_basis
+from ..bspline import basis_matrix
 
 DEG = 10
 IDENTITY_PHI = np.array([[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]])  # (ρ, σ): φ(x) = x
 _N_FIT = 2 * DEG + 3  # samples per direction
 _N_TEST = 8  # random test points per face and direction (measured error)
+REFINE_SPANS = (2, 4, 8, 16)  # uniform spans per direction tried on a face above the tolerance
 
 
 def _unit(x):
@@ -124,19 +136,49 @@ def curve_parameters() -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class RefinedFaces:
+    """Approximate faces written as uniform B-splines of degree 10 (same sides).
+
+    Attributes:
+        spans: interior spans per direction (knots 0, 1/spans, ..., 1; simple inside).
+        face: (n,) flat face indices 3·a + l into :class:`ApproxFaces`.
+        poles: (n, 10 + spans, 10 + spans, 3) B-spline poles (i along x, j along y).
+    """
+
+    spans: int
+    face: np.ndarray
+    poles: np.ndarray
+
+    @property
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """Distinct knots and their multiplicities (the same in both directions)."""
+        return _spline_knots(self.spans)
+
+
+@dataclass(frozen=True)
 class ApproxFaces:
     """Approximate offset faces, one per sub-patch of the given elements.
 
     Attributes:
         elements: (A,) element indices.
         poles: (A, 3, 11, 11, 3) tensor poles of sub-patch l's face (i along x, j along
-            y; row j = 10 collapsed to the centre).
-        error: (A, 3) measured max |face − (x + d·N̂)| at random points.
+            y; row j = 10 collapsed to the centre); its sides are those of every face.
+        error: (A, 3) measured max |face − (x + d·N̂)| at random points (of the refined
+            face where there is one).
+        refined: faces above the tolerance written with interior knots instead.
     """
 
     elements: np.ndarray
     poles: np.ndarray
     error: np.ndarray
+    refined: tuple[RefinedFaces, ...] = ()
+
+    def bezier_faces(self) -> np.ndarray:
+        """(k,) flat face indices 3·a + l of the faces written as single (10, 10) spans."""
+        keep = np.ones(self.error.size, dtype=bool)
+        for r in self.refined:
+            keep[r.face] = False
+        return np.nonzero(keep)[0]
 
 
 def fit_faces(patches: np.ndarray, distance: float, phi_coeffs: np.ndarray,
@@ -167,6 +209,95 @@ def fit_faces(patches: np.ndarray, distance: float, phi_coeffs: np.ndarray,
     flat[:, :, ~bnd] = np.matmul(pinv_int, rest)
     P = flat.reshape(Aq, L, n, n, 3)
     return ApproxFaces(np.arange(Aq), P, _measure(patches, distance, phi_coeffs, P))
+
+
+def _spline_knots(spans: int) -> tuple[np.ndarray, np.ndarray]:
+    knots = np.linspace(0.0, 1.0, spans + 1)
+    mults = np.ones(spans + 1, dtype=np.int64)
+    mults[[0, -1]] = DEG + 1
+    return knots, mults
+
+
+@cache
+def _spline_matrices(spans: int):
+    """Sample grid, tensor basis, boundary split and the Bézier-to-spline map of a side."""
+    knots, mults = _spline_knots(spans)
+    n = DEG + spans
+    m = 2 * n + 3
+    g = np.concatenate([[0.0], (np.arange(m) + 0.5) / m, [1.0]])
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    x, y = X.ravel(), Y.ravel()
+    A = (basis_matrix(knots, mults, DEG, x)[:, :, None]
+         * basis_matrix(knots, mults, DEG, y)[:, None, :]).reshape(len(x), -1)
+    i, j = np.divmod(np.arange(n * n), n)
+    boundary = (i == 0) | (i == n - 1) | (j == 0) | (j == n - 1)
+    pinv_int = np.linalg.pinv(A[:, ~boundary])
+    tc = np.linspace(0.0, 1.0, 4 * n)
+    to_spline = np.linalg.lstsq(basis_matrix(knots, mults, DEG, tc), bernstein_1d(DEG, tc),
+                                rcond=None)[0]  # (n, 11): exact (knot insertion)
+    return x, y, A, boundary, pinv_int, to_spline
+
+
+def refine_faces(patches: np.ndarray, distance: float, phi_coeffs: np.ndarray,
+                 faces: ApproxFaces, tol: float) -> ApproxFaces:
+    """Faces with an error above ``tol`` (absolute) written with interior knots.
+
+    Each such face is fitted again with 2, 4 and 8 uniform spans per direction, its
+    sides fixed (the Bézier sides of ``faces``, knot-inserted), until it is within
+    ``tol``; a face that never is keeps its best fit.  Returns the new faces."""
+    flat_err = faces.error.reshape(-1).copy()
+    todo = np.nonzero(flat_err > tol)[0]
+    if len(todo) == 0:
+        return faces
+    flat_P = faces.poles.reshape(-1, DEG + 1, DEG + 1, 3)
+    flat_patch = patches.reshape(-1, 15, 3)
+    flat_phi = phi_coeffs.reshape(-1, 3, 2)
+    best_spans = np.zeros(len(flat_err), dtype=np.int64)
+    best_poles: dict[int, np.ndarray] = {}
+    for spans in REFINE_SPANS:
+        if len(todo) == 0:
+            break
+        poles = _fit_spline(flat_patch[todo], distance, flat_phi[todo], flat_P[todo], spans)
+        err = _measure_spline(flat_patch[todo], distance, flat_phi[todo], poles, spans)
+        better = err < flat_err[todo]
+        for f, p in zip(todo[better], poles[better], strict=True):
+            best_poles[int(f)] = p
+        best_spans[todo[better]] = spans
+        flat_err[todo[better]] = err[better]
+        todo = todo[flat_err[todo] > tol]
+    refined = tuple(
+        RefinedFaces(k, sel, np.stack([best_poles[int(f)] for f in sel]))
+        for k in REFINE_SPANS if len(sel := np.nonzero(best_spans == k)[0]))
+    return ApproxFaces(faces.elements, faces.poles, flat_err.reshape(faces.error.shape),
+                       refined)
+
+
+def _fit_spline(patches, distance, phi, bezier, spans):
+    """(n, 10+spans, 10+spans, 3) poles: sides from the Bézier poles, interior fitted."""
+    x, y, A, bnd, pinv_int, C = _spline_matrices(spans)
+    n = DEG + spans
+    Q = np.zeros((len(patches), n, n, 3))
+    Q[:, :, 0] = np.einsum("ab,fbd->fad", C, bezier[:, :, 0])
+    Q[:, :, n - 1] = np.einsum("ab,fbd->fad", C, bezier[:, :, DEG])
+    Q[:, 0, :] = np.einsum("ab,fbd->fad", C, bezier[:, 0, :])
+    Q[:, n - 1, :] = np.einsum("ab,fbd->fad", C, bezier[:, DEG, :])
+    samples = _samples(patches[:, None], x, y, phi[:, None], distance)[:, 0]
+    flat = Q.reshape(len(patches), n * n, 3)
+    rest = samples - np.matmul(A[:, bnd], flat[:, bnd])
+    flat[:, ~bnd] = np.matmul(pinv_int, rest)
+    return flat.reshape(len(patches), n, n, 3)
+
+
+def _measure_spline(patches, distance, phi, poles, spans):
+    rng = np.random.default_rng(7)
+    xt, yt = rng.random(_N_TEST**2), rng.random(_N_TEST**2)
+    exact = _samples(patches[:, None], xt, yt, phi[:, None], distance)[:, 0]
+    knots, mults = _spline_knots(spans)
+    T2 = (basis_matrix(knots, mults, DEG, xt)[:, :, None]
+          * basis_matrix(knots, mults, DEG, yt)[:, None, :]).reshape(len(xt), -1)
+    n = DEG + spans
+    fit = np.matmul(T2, poles.reshape(len(poles), n * n, 3))
+    return np.linalg.norm(fit - exact, axis=-1).max(axis=1)
 
 
 def _phi(phi_coeffs, x):

@@ -192,6 +192,7 @@ def _fit_approximate(off, top: _Topology) -> ApproximatePart:
         "centre": centre,
     }
     faces = oa.fit_faces(P, d, phi, boundary)
+    faces = oa.refine_faces(P, d, phi, faces, off.approx_tol * s.bbox_diagonal())
     tol = np.zeros((A, 3))
     if exact_curve.any():
         tol = _exact_edge_deviation(fam, top, off, el, faces.poles, exact_curve)
@@ -422,7 +423,7 @@ def offset_shell_description(off, name: str, single_face: bool = True) -> ShellD
     if len(pl_el):
         blocks.append(_planar_block(s, top, pl_el, d, cn, base_i))
     if A:
-        blocks.append(_approx_block(s, top, part, base_i, base_d2))
+        blocks.extend(_approx_blocks(s, top, part, base_i, base_d2))
     planar_faces = ()
     if len(s.regions):
         from .shell import planar_region_faces
@@ -575,21 +576,28 @@ def _planar_block(s, top, pl, d, cn, base_i) -> FaceBlock:
                      pcurve_uv=np.ascontiguousarray(pc, dtype=float), element=tt, part=ll)
 
 
-def _approx_block(s, top, part, base_i, base_d2) -> FaceBlock:
-    el = part.elements
-    A = len(el)
-    tt = np.repeat(el, 3)
-    ll = np.tile(np.arange(3), A)
-    fwd = s.face_edge_forward[tt, ll]
-    sub = 3 * np.repeat(np.arange(A), 3) + ll
-    loop = np.stack([_own_side(top, s, tt, ll), base_i + 3 * tt + (ll + 2) % 3,
-                     base_d2 + sub, base_i + 3 * tt + (ll + 1) % 3], axis=1)
-    forward = np.stack([fwd, np.ones_like(fwd), np.ones_like(fwd), np.zeros_like(fwd)],
-                       axis=1)
-    poles = part.faces.poles.reshape(-1, DEG + 1, DEG + 1, 3)
-    return FaceBlock(layout=BSplineLayout.bezier(DEG, DEG), poles=poles, weights=None,
-                     loop_edges=loop, loop_forward=forward, pcurve_uv=_side_pcurves(forward),
-                     element=tt, part=ll)
+def _approx_blocks(s, top, part, base_i, base_d2) -> list[FaceBlock]:
+    """One block of single-span (10, 10) faces and one per refined span count."""
+    flat = part.faces.poles.reshape(-1, DEG + 1, DEG + 1, 3)
+    groups = [(BSplineLayout.bezier(DEG, DEG), part.faces.bezier_faces(), None)]
+    for r in part.faces.refined:
+        knots, mults = r.knots
+        groups.append((BSplineLayout(DEG, DEG, knots, mults, knots, mults), r.face, r.poles))
+    blocks = []
+    for layout, sub, poles in groups:
+        if len(sub) == 0:
+            continue
+        a, ll = np.divmod(sub, 3)
+        tt = part.elements[a]
+        fwd = s.face_edge_forward[tt, ll]
+        loop = np.stack([_own_side(top, s, tt, ll), base_i + 3 * tt + (ll + 2) % 3,
+                         base_d2 + sub, base_i + 3 * tt + (ll + 1) % 3], axis=1)
+        forward = np.stack([fwd, np.ones_like(fwd), np.ones_like(fwd), np.zeros_like(fwd)],
+                           axis=1)
+        blocks.append(FaceBlock(layout=layout, poles=flat[sub] if poles is None else poles,
+                                weights=None, loop_edges=loop, loop_forward=forward,
+                                pcurve_uv=_side_pcurves(forward), element=tt, part=ll))
+    return blocks
 
 
 def _ruled_block(off, top, base_d3) -> FaceBlock:

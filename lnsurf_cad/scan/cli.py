@@ -40,7 +40,8 @@ def run(args, out_path, times, prog) -> int:
                        progress=lambda s, f: prog(s, 0.05 + 0.6 * f))
     times["scan"] = time.perf_counter() - t
     bodies, offsets = base_and_offsets(res.surface, args.offset, times,
-                                       lambda: prog("offsets", 0.7))
+                                       lambda: prog("offsets", 0.7),
+                                       getattr(args, "offset_tol", None))
     # rolling-ball blends along the kept creases, within 1e-6 x size of the exact ones
     blends = crease_blend_bodies(res.surface, args.offset, 1e-6, times) if args.offset else []
     bodies += [b.description for b in blends if b.description is not None]
