@@ -127,6 +127,8 @@ def offset_figures(surface, item, offset_tol: float, creases=None) -> dict:
         "approximation_error_regular": err_regular,
         "approximate_faces_above_tol_regular": above_regular,
         "offset_tol": float(offset_tol),
+        "refined_faces": 0 if part is None else int(sum(len(r.face)
+                                                        for r in part.faces.refined)),
         "self_intersecting_elements": int(len(si)),
         "closer_than_d_elements": int(len(off.global_overlaps(local=si))),
         "pieces": int(pieces),
@@ -211,8 +213,10 @@ def summary_lines(figs: dict, offsets: list[dict], bodies, gaps, times: dict) ->
             tol_note = (f", {o['approximate_faces_above_tol']} face(s) above --offset-tol "
                         f"{o['offset_tol']:g} x size" if o["approximate_faces_above_tol"]
                         else f", within --offset-tol {o['offset_tol']:g} x size")
+            refined = (f", {o['refined_faces']} face(s) refined to it (B-spline spans)"
+                       if o.get("refined_faces") else "")
             approx = (f"; approximated elsewhere ({o['approximate_elements']} elements): "
-                      f"max error {o['approximation_error']:.1e} x size{tol_note}")
+                      f"max error {o['approximation_error']:.1e} x size{tol_note}{refined}")
             if o["self_intersecting_elements"] and o["approximate_faces_above_tol"]:
                 approx += (f" (where the offset is regular: max error "
                            f"{o['approximation_error_regular']:.1e} x size, "

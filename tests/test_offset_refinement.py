@@ -46,6 +46,10 @@ def test_faces_of_regular_offsets_meet_the_tolerance(fuze_offsets):
     assert after.max() <= 1e-6
     assert sum(len(r.face) for r in part.faces.refined) >= int((before > 1e-6).sum())
     assert {r.spans for r in part.faces.refined} <= {2, 4, 8, 16}
+    # where the offset is singular no smooth face follows it: those faces are not refined
+    refined_elements = part.elements[np.concatenate([r.face for r in part.faces.refined]) // 3]
+    singular = off.self_intersections()
+    assert len(singular) and not np.isin(refined_elements, singular).any()
 
 
 def _spline(r, k):

@@ -226,13 +226,17 @@ class LNOffset:
         the exact first and second derivatives, sampled at random points of every
         sub-patch plus its corners (a sampled test, not a bound).
         """
-        s = self.family.surface
-        rng = np.random.default_rng(seed)
-        rst = np.vstack([rng.dirichlet(np.ones(3), size=samples), np.eye(3) * 0.98 + 0.0066])
-        k1, k2 = principal_curvatures(s.patches, rst)
-        d = self.distance
-        bad = ((1 - d * k1) <= 0) | ((1 - d * k2) <= 0)
-        return np.nonzero(bad.any(axis=(1, 2)))[0]
+        cache = self.__dict__.setdefault("_self_intersections", {})
+        if (samples, seed) not in cache:  # (the shell's approximate faces ask too)
+            s = self.family.surface
+            rng = np.random.default_rng(seed)
+            rst = np.vstack([rng.dirichlet(np.ones(3), size=samples),
+                             np.eye(3) * 0.98 + 0.0066])
+            k1, k2 = principal_curvatures(s.patches, rst)
+            d = self.distance
+            bad = ((1 - d * k1) <= 0) | ((1 - d * k2) <= 0)
+            cache[(samples, seed)] = np.nonzero(bad.any(axis=(1, 2)))[0]
+        return cache[(samples, seed)].copy()
 
 
     def global_overlaps(self, level: int = 3, neighbours: int = 4,

@@ -239,14 +239,19 @@ def _spline_matrices(spans: int):
 
 
 def refine_faces(patches: np.ndarray, distance: float, phi_coeffs: np.ndarray,
-                 faces: ApproxFaces, tol: float) -> ApproxFaces:
+                 faces: ApproxFaces, tol: float, elements: np.ndarray | None = None
+                 ) -> ApproxFaces:
     """Faces with an error above ``tol`` (absolute) written with interior knots.
 
-    Each such face is fitted again with 2, 4 and 8 uniform spans per direction, its
-    sides fixed (the Bézier sides of ``faces``, knot-inserted), until it is within
-    ``tol``; a face that never is keeps its best fit.  Returns the new faces."""
+    Each such face (of the ``elements`` mask (A,), default all) is fitted again with
+    REFINE_SPANS uniform spans per direction, its sides fixed (the Bézier sides of
+    ``faces``, knot-inserted), until it is within ``tol``; a face that never is keeps its
+    best fit.  Returns the new faces."""
     flat_err = faces.error.reshape(-1).copy()
-    todo = np.nonzero(flat_err > tol)[0]
+    allowed = np.ones(faces.error.shape, dtype=bool)
+    if elements is not None:
+        allowed[~np.asarray(elements, bool)] = False
+    todo = np.nonzero((flat_err > tol) & allowed.reshape(-1))[0]
     if len(todo) == 0:
         return faces
     flat_P = faces.poles.reshape(-1, DEG + 1, DEG + 1, 3)

@@ -192,7 +192,10 @@ def _fit_approximate(off, top: _Topology) -> ApproximatePart:
         "centre": centre,
     }
     faces = oa.fit_faces(P, d, phi, boundary)
-    faces = oa.refine_faces(P, d, phi, faces, off.approx_tol * s.bbox_diagonal())
+    # refined to the tolerance where the offset is regular (where it is singular no smooth
+    # face follows it, and finer faces would only make the file larger)
+    regular = ~np.isin(el, off.self_intersections())
+    faces = oa.refine_faces(P, d, phi, faces, off.approx_tol * s.bbox_diagonal(), regular)
     tol = np.zeros((A, 3))
     if exact_curve.any():
         tol = _exact_edge_deviation(fam, top, off, el, faces.poles, exact_curve)
