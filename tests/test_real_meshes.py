@@ -45,6 +45,9 @@ BASE_ONLY = {"bunny.ply"}
 # the issue's 95 % of the area with exact offsets, where it is reached (measured 98.8 % and
 # 98.9 % on 2026-12-22: planar regions, LN crease curves and exact cylinder elements)
 MIN_EXACT_SHARE = {"featuretype.STEP@0.01": 0.95, "featuretype.STEP@0.002": 0.95}
+# approximated offset faces above --offset-tol where the offset is regular (measured
+# 2026-12-22 after the refinement with B-spline spans: every other input has none)
+REGULAR_ABOVE_TOL = {"bunny_ipc.ply": 1}
 # known to leave folded elements (measured; the issue stays open for them)
 KNOWN_FOLDS = {
     "turbine_blend_crop.obj": "a degenerate CAD blend (faces of 1e-6 x the median area, given "
@@ -130,6 +133,11 @@ def test_real_input_gives_a_valid_g1_surface_and_offset(case, tmp_path, capsys):
         assert 0.0 <= off["exact_area_share"] <= 1.0 and off["forward_error"] <= 1e-10
     key = case[1] if case[0] == "mesh" else f"{case[1]}@{case[2]:g}" + (
         "" if case[4] == "obj" else f".{case[4]}")
+    if with_offset:  # approximated faces refined to the tolerance where they can be
+        off = figs["offsets"][0]
+        assert off["approximate_faces_above_tol_regular"] <= REGULAR_ABOVE_TOL.get(key, 0)
+        if off["approximation_error_regular"] > 1e-6:
+            assert off["approximation_error_regular"] <= 3e-6
     if key in MIN_EXACT_SHARE:
         assert figs["elements"]["exact_area_share"] >= MIN_EXACT_SHARE[key]
         assert figs["offsets"][0]["exact_area_share"] >= MIN_EXACT_SHARE[key]
