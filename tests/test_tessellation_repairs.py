@@ -258,26 +258,33 @@ def test_fatter_flips_remove_a_cap_and_keep_vertices_normals_and_creases(seed):
     assert n == 0
 
 
+def _stl_of_real_part(name, tmp_path):
+    """OCCT's tessellation (0.01, 0.5) of a STEP part of ``samples/real`` and that mesh
+    written as STL (no normals) and read back (cleaned, normals estimated)."""
+    pytest.importorskip("OCP")
+    import trimesh
+
+    from lnsurf_cad.mesh import read_mesh
+    from lnsurf_cad.occ import tessellate
+    from lnsurf_cad.occ.sampling import read_shape
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    occ = tessellate(read_shape(os.path.join(os.path.dirname(here), "samples", "real", name)),
+                     0.01, 0.5)
+    path = tmp_path / "part.stl"
+    trimesh.Trimesh(occ.vertices, occ.faces, process=False).export(path)
+    return occ, clean_mesh(read_mesh(str(path)))
+
+
 def test_flat_sides_of_an_stl_part_keep_their_plane_normal(tmp_path):
     """STL of a CAD part (no normals): the fit of the estimated normals for the edge curves
     (``mesh/normal_fit.py``) moved the normals of sides whose faces all lie in one plane,
     by up to 4.8° on ``featuretype.STEP`` written as STL; the planes became curved needles
     and caps, and 9 elements folded.  Flat sides now keep their estimate, exactly the
     plane's normal, while the curved sides are still fitted."""
-    pytest.importorskip("OCP")
-    import trimesh
-
-    from lnsurf_cad.mesh import read_mesh
     from lnsurf_cad.mesh.normals import face_unit_normals
-    from lnsurf_cad.occ import tessellate
-    from lnsurf_cad.occ.sampling import read_shape
 
-    here = os.path.dirname(os.path.abspath(__file__))
-    part = os.path.join(os.path.dirname(here), "samples", "real", "featuretype.STEP")
-    mesh = tessellate(read_shape(part), 0.01, 0.5)
-    path = tmp_path / "featuretype.stl"
-    trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(path)
-    m = clean_mesh(read_mesh(str(path)))
+    _occ, m = _stl_of_real_part("featuretype.STEP", tmp_path)
     assert m.normals_estimated and any("chosen for the edge curves" in n for n in m.notes)
     wedge, n_w = wedges_of(m)
     fn = face_unit_normals(np.asarray(m.vertices, float), m.faces)
@@ -300,20 +307,9 @@ def test_lone_cap_on_a_real_crease_keeps_its_side(tmp_path):
     estimated normal was 48° from both of OCCT's normals there.  A cap whose face continues
     flat across its opposite edge is a real side and stays one: every estimated normal is
     now within 15° of OCCT's normal of its face at that node (measured 11.3°)."""
-    pytest.importorskip("OCP")
-    import trimesh
     from scipy.spatial import cKDTree
 
-    from lnsurf_cad.mesh import read_mesh
-    from lnsurf_cad.occ import tessellate
-    from lnsurf_cad.occ.sampling import read_shape
-
-    here = os.path.dirname(os.path.abspath(__file__))
-    part = os.path.join(os.path.dirname(here), "samples", "real", "ec_soapbox-A.stp")
-    occ = tessellate(read_shape(part), 0.01, 0.5)
-    path = tmp_path / "soapbox.stl"
-    trimesh.Trimesh(occ.vertices, occ.faces, process=False).export(path)
-    m = clean_mesh(read_mesh(str(path)))
+    occ, m = _stl_of_real_part("ec_soapbox-A.stp", tmp_path)
     assert m.normals_estimated
     # OCCT's normals at each node: one per face around it (per-corner)
     occ_cn = np.asarray(occ.face_corner_normals(), float)
