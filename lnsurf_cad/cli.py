@@ -76,7 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     ip.add_argument("--offset-tol", type=float, default=1e-6, metavar="REL",
                     help="tolerance of the approximated offset faces, relative to the model "
                     "size (default 1e-6); a face above it is refined (a degree-10 B-spline "
-                    "with 2, 4 or 8 spans, the same edges); what stays above is counted in "
+                    "with 2, 4, 8 or 16 spans, the same edges); what stays above is counted in "
                     "the summary")
     ip.add_argument("--no-crease-blends", action="store_true",
                     help="leave the offsets open along convex creases (default: a body "

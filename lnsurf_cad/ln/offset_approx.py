@@ -25,7 +25,7 @@ The error is measured against x + d·N̂ at random points of every face (the sam
 parameters, so it bounds the distance between the two surfaces) and reported.
 
 **Refinement to the tolerance.**  A face whose error is above the offset tolerance
-(``--offset-tol``) becomes a degree-10 B-spline with 2, 4 or 8 uniform spans per
+(``--offset-tol``) becomes a degree-10 B-spline with 2, 4, 8 or 16 uniform spans per
 direction (simple interior knots, the first count that meets it, else the best): its four
 sides are the same degree-10 Bézier curves as before, written with the interior knots
 (knot insertion is exact: the spline space holds every polynomial of degree 10), so it
@@ -258,23 +258,25 @@ def refine_faces(patches: np.ndarray, distance: float, phi_coeffs: np.ndarray,
     flat_patch = patches.reshape(-1, 15, 3)
     flat_phi = phi_coeffs.reshape(-1, 3, 2)
     best_spans = np.zeros(len(flat_err), dtype=np.int64)
-    best_poles: dict[int, np.ndarray] = {}
+    fits = {}  # spans -> (faces tried, their poles), faces ascending
     for spans in REFINE_SPANS:
         if len(todo) == 0:
             break
         poles = _fit_spline(flat_patch[todo], distance, flat_phi[todo], flat_P[todo], spans)
-        err = _measure_spline(flat_patch[todo], distance, flat_phi[todo], poles, spans)
+        err = _measure(flat_patch[todo, None], distance, flat_phi[todo, None],
+                       poles[:, None], spans)[:, 0]
         better = err < flat_err[todo]
-        for f, p in zip(todo[better], poles[better], strict=True):
-            best_poles[int(f)] = p
         best_spans[todo[better]] = spans
         flat_err[todo[better]] = err[better]
+        fits[spans] = (todo, poles)
         todo = todo[flat_err[todo] > tol]
-    refined = tuple(
-        RefinedFaces(k, sel, np.stack([best_poles[int(f)] for f in sel]))
-        for k in REFINE_SPANS if len(sel := np.nonzero(best_spans == k)[0]))
+    refined = []
+    for spans, (tried, poles) in fits.items():
+        sel = np.nonzero(best_spans == spans)[0]
+        if len(sel):
+            refined.append(RefinedFaces(spans, sel, poles[np.searchsorted(tried, sel)]))
     return ApproxFaces(faces.elements, faces.poles, flat_err.reshape(faces.error.shape),
-                       refined)
+                       tuple(refined))
 
 
 def _fit_spline(patches, distance, phi, bezier, spans):
@@ -293,18 +295,6 @@ def _fit_spline(patches, distance, phi, bezier, spans):
     return flat.reshape(len(patches), n, n, 3)
 
 
-def _measure_spline(patches, distance, phi, poles, spans):
-    rng = np.random.default_rng(7)
-    xt, yt = rng.random(_N_TEST**2), rng.random(_N_TEST**2)
-    exact = _samples(patches[:, None], xt, yt, phi[:, None], distance)[:, 0]
-    knots, mults = _spline_knots(spans)
-    T2 = (basis_matrix(knots, mults, DEG, xt)[:, :, None]
-          * basis_matrix(knots, mults, DEG, yt)[:, None, :]).reshape(len(xt), -1)
-    n = DEG + spans
-    fit = np.matmul(T2, poles.reshape(len(poles), n * n, 3))
-    return np.linalg.norm(fit - exact, axis=-1).max(axis=1)
-
-
 def _phi(phi_coeffs, x):
     """φ(x) = σ/(ρ + σ) of quadratic (ρ, σ) Bézier coefficients (..., 3, 2)."""
     B2 = bernstein_1d(2, x)  # (M, 3)
@@ -315,13 +305,19 @@ def _phi(phi_coeffs, x):
 
 
 
-def _measure(patches, distance, phi_coeffs, P):
+def _measure(patches, distance, phi_coeffs, P, spans: int = 1):
+    """(A, L) max |face − (x + d·N̂)| at random points of tensor faces P (A, L, n, n, 3)
+    of degree 10 with ``spans`` uniform spans (1: the Bézier faces)."""
     rng = np.random.default_rng(7)
     xt, yt = rng.random(_N_TEST**2), rng.random(_N_TEST**2)
     exact = _samples(patches, xt, yt, phi_coeffs, distance)
-    Bx, By = bernstein_1d(DEG, xt), bernstein_1d(DEG, yt)
+    if spans == 1:
+        Bx, By = bernstein_1d(DEG, xt), bernstein_1d(DEG, yt)
+    else:
+        knots, mults = _spline_knots(spans)
+        Bx, By = basis_matrix(knots, mults, DEG, xt), basis_matrix(knots, mults, DEG, yt)
     T2 = (Bx[:, :, None] * By[:, None, :]).reshape(len(xt), -1)
-    n = DEG + 1
+    n = P.shape[2]
     fit = np.matmul(T2, P.reshape(P.shape[:2] + (n * n, 3)))
     return np.linalg.norm(fit - exact, axis=-1).max(axis=2)
 

@@ -514,12 +514,16 @@ KINK_ANGLE = 135.0
 def _smooth_kinked_creases(st: _Cleaning) -> None:
     """Join the two sides of vertices where a detected crease turns sharply (estimated
     normals only: the crease is our guess from dihedral angles, on scans often a zigzag)."""
-    faces = st.faces
+    from .slivers import corner_angles
+
+    faces = st.faces  # (the rounds change the wedges only)
+    edges, face_edges, _fw, _c = mesh_edges(faces)
+    wide = corner_angles(st.vertices, faces) > np.radians(120.0)
+    wide &= ~_supported_caps(st, edges, face_edges)
     for _round in range(3):
         crease = crease_edge_mask(faces, st.wedge)
         if not crease.any():
             return
-        edges, _fe, _fw, _c = mesh_edges(faces)
         ce = edges[crease]
         V = len(st.vertices)
         deg = np.bincount(ce.ravel(), minlength=V)
@@ -528,14 +532,9 @@ def _smooth_kinked_creases(st: _Cleaning) -> None:
         cand = np.nonzero((deg == 2) & (sides == 2))[0]
         # ... and sides made of one face alone whose corner is wider than 120°: a cap
         # standing on the crease (a scan's noise), which no regular patch can turn in
+        # (unless the cap's face continues flat beyond it: a real crease, _supported_caps)
         per_wedge = np.bincount(st.wedge.ravel(), minlength=st.n_wedges)
-        k = np.arange(3)
-        a = st.vertices[faces[:, (k + 1) % 3]] - st.vertices[faces]
-        b = st.vertices[faces[:, (k + 2) % 3]] - st.vertices[faces]
-        corner = np.arctan2(_norm(np.cross(a, b)), np.einsum("fkd,fkd->fk", a, b))
-        lonely = (per_wedge[st.wedge] == 1) & (corner > np.radians(120.0))
-        lonely &= (sides[faces] >= 2)
-        lonely &= ~_supported_caps(st, faces)
+        lonely = (per_wedge[st.wedge] == 1) & wide & (sides[faces] >= 2)
         caps = np.unique(faces[lonely])
         if len(cand) == 0 and len(caps) == 0:
             return
@@ -568,12 +567,12 @@ def _smooth_kinked_creases(st: _Cleaning) -> None:
 CAP_SUPPORT_ANGLE = 5.0
 
 
-def _supported_caps(st: _Cleaning, faces: np.ndarray) -> np.ndarray:
-    """(F, 3) corners whose face continues smoothly across the edge opposite them."""
-    edges, face_edges, _fw, _c = mesh_edges(faces)
+def _supported_caps(st: _Cleaning, edges: np.ndarray, face_edges: np.ndarray) -> np.ndarray:
+    """(F, 3) corners whose face continues smoothly across the edge opposite them
+    (``edges``, ``face_edges``: :func:`mesh_edges` of ``st.faces``)."""
     ef = edge_face_table(face_edges, len(edges))  # (E, 2), -1 on the boundary
     opp = ef[face_edges]  # (F, 3, 2)
-    own = np.arange(len(faces))[:, None]
+    own = np.arange(len(face_edges))[:, None]
     other = np.where(opp[..., 0] == own, opp[..., 1], opp[..., 0])
     fn = _face_normals(st)
     cos = np.einsum("fd,fkd->fk", fn, fn[np.maximum(other, 0)])
