@@ -171,6 +171,25 @@ def _bezier_surface_eval(poles, weights, uv):
     return hw / np.einsum("fma,fmb,fab->fm", Bu, Bv, weights)[..., None]
 
 
+def block_surface_eval(blk, uv):
+    """Evaluate the faces of a description block at uv (F, M, 2) -> (F, M, 3): single
+    Bézier spans by Bernstein polynomials, other layouts (refined approximate offset
+    faces, LINNOR's merged grids) by their B-spline basis."""
+    from .bspline import basis_matrix
+
+    lay = blk.layout
+    if len(lay.knots_u) == 2 and len(lay.knots_v) == 2:
+        return _bezier_surface_eval(blk.poles, blk.weights, uv)
+    F, M = uv.shape[:2]
+    Bu = basis_matrix(lay.knots_u, lay.mults_u, lay.degree_u, uv[..., 0].ravel())
+    Bv = basis_matrix(lay.knots_v, lay.mults_v, lay.degree_v, uv[..., 1].ravel())
+    Bu, Bv = Bu.reshape(F, M, -1), Bv.reshape(F, M, -1)
+    if blk.weights is None:
+        return np.einsum("fma,fmb,fabd->fmd", Bu, Bv, blk.poles)
+    hw = np.einsum("fma,fmb,fab,fabd->fmd", Bu, Bv, blk.weights, blk.poles)
+    return hw / np.einsum("fma,fmb,fab->fm", Bu, Bv, blk.weights)[..., None]
+
+
 def pcurve_points(blk, t: np.ndarray) -> np.ndarray:
     """(F, L, M, 2) points of every loop slot's pcurve at edge parameters t (M,): the
     straight segments of ``pcurve_uv`` or the rational quadratics of ``pcurve_conic``."""
@@ -197,7 +216,7 @@ def shell_edge_gap(desc, samples: int = 7) -> float:
         if F == 0:
             continue
         uv = pcurve_points(blk, t)  # (F, L, M, 2)
-        xs = _bezier_surface_eval(blk.poles, blk.weights, uv.reshape(F, L * samples, 2))
+        xs = block_surface_eval(blk, uv.reshape(F, L * samples, 2))
         xs = xs.reshape(F, L, samples, 3)
         e = blk.loop_edges.ravel()
         w = None if desc.edge_weights is None else desc.edge_weights[e]

@@ -77,6 +77,11 @@ def test_refined_faces_keep_the_sides_they_share(fuze_offsets):
                 got, _du, _dv = sp.d1(np.stack(uv, axis=1))
                 worst = max(worst, float(np.abs(got - B @ side).max()))
     assert worst <= 1e-12 * size
+    # and the shell's faces meet its edges: the refined faces evaluated by their knots
+    # (the gap measure read every face as one Bézier span, 8e-3 × size here)
+    from lnsurf_cad.checks import shell_edge_gap
+
+    assert shell_edge_gap(off.to_shell_description()) <= 1e-8  # (measured 1.7e-9)
 
 
 def test_occt_evaluates_the_refined_faces_as_the_core(fuze_offsets):
